@@ -1,0 +1,495 @@
+"""Global optimization of a web: E = E_c + λ_fair E_fair + λ_appro E_appro
++ λ_guide E_guide + λ_target E_target (paper Eq. 11 and 19).
+
+Variables are the positions of all vertices and the auxiliaries (normal and
+binormals, :mod:`solver.energy`) of the interior vertices. The auxiliaries of
+a vertex couple only to that vertex's E_c residuals, so their block of the
+Gauss-Newton normal equations is block diagonal: they are eliminated per
+vertex (Schur complement, as in bundle adjustment), leaving a 3|V| position
+system with a pattern fixed once per grid size (:mod:`solver.linsys`).
+
+Units. Position residuals (fairness, approximation, guide, targets) are
+measured in units of a reference length ``L`` of the input (V_0's mean edge
+length): internally the solver works on ``(X - origin) / L``, so scaling the
+input scales the output and leaves E_c unchanged. The user-facing weights are
+the paper's (λ_fair 1e-4, λ_appro 1, λ_guide 0.1), which refer to the paper's
+examples, whose edges are ``PAPER_EDGE`` long; internally each is multiplied
+by ``PAPER_EDGE**2`` so that the paper's weights reproduce its behaviour.
+
+Step rules (``rule``):
+
+* ``"gn"``: Gauss-Newton with a small fixed damping below the fairness
+  stiffness, step scaled by 0.75 and bounded, no acceptance test: what the
+  paper's code does, and what keeps growth stable (a textbook LM's rejected
+  steps raise its damping above the fairness stiffness, freezing the modes
+  only fairness controls; ``shared/notes/growth-stability.md``).
+* ``"lm"``: Levenberg-Marquardt with Madsen-Nielsen gain-ratio damping,
+  accepting only steps that lower the total energy: for polishing finished webs.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+
+from . import energy as EN
+from . import linsys
+from . import web as W
+
+#: Mean edge length of the paper's first curve (curve5: length 2.0585, 35 edges),
+#: the length the paper's weights refer to.
+PAPER_EDGE = 2.058452 / 35
+
+#: Growth damping on positions, in the paper's units (notes: 1e-4, at most λ_fair).
+GN_MU_POS = 1e-4
+#: Growth damping on auxiliaries (unit-free).
+GN_MU_AUX = 1e-6
+
+
+@dataclass
+class Weights:
+    """User-facing weights (paper Eq. 11, 19), in the paper's convention."""
+
+    fair: float = 1e-4
+    appro: float = 1.0
+    guide: float = 0.1
+    target: float = 1.0
+
+    def as_dict(self):
+        return {"lambda_fair": self.fair, "lambda_appro": self.appro,
+                "lambda_guide": self.guide, "lambda_target": self.target}
+
+
+@dataclass
+class Guide:
+    """A guide curve (paper §3.2, Eq. 17-18) steering one boundary column.
+
+    points: (k, 3) polyline in input units; column: the web column it steers
+    (0 or n-1). Row 0's vertex of that column is pinned to points[0]; the
+    vertices of later rows are pulled to their closest point on the polyline.
+    """
+
+    points: np.ndarray
+    column: int = 0
+
+
+@dataclass
+class Problem:
+    """Everything that defines the energy for one web size.
+
+    kind: web type; m, n: grid size; L: reference length (input units);
+    appro_ids / appro_pos: approximated vertices and their positions (Eq. 10);
+    target_ids / target_pos: point targets (dragged vertices);
+    guide: optional :class:`Guide`; weights: :class:`Weights`.
+    """
+
+    kind: str
+    m: int
+    n: int
+    L: float
+    weights: Weights = field(default_factory=Weights)
+    appro_ids: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
+    appro_pos: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    target_ids: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
+    target_pos: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    guide: Guide | None = None
+
+
+@dataclass
+class SolveResult:
+    """Outcome of :meth:`Solver.run` (compare ``scipy.optimize.OptimizeResult``).
+
+    web: (m, n, 3) best positions (input units); aux: (K, A) auxiliaries;
+    E_c: the joint objective's E_c term at ``web`` (an upper bound of
+    ``evaluate(web).E_c``); converged: E_c <= tolerance; status / message: why
+    it stopped; nit: iterations run; history: one dict per iteration.
+    """
+
+    web: np.ndarray
+    aux: np.ndarray
+    E_c: float
+    converged: bool
+    status: str
+    message: str
+    nit: int
+    history: list
+    seconds: float
+
+
+class Solver:
+    """Step-by-step optimizer of one :class:`Problem` from a start web.
+
+    ``step()`` runs one iteration and returns its history record; ``run()``
+    loops with stopping rules. Callers (the Blender modal operator, the
+    drag tool) can stop and resume at any iteration; ``web`` always holds the
+    best finite state seen.
+    """
+
+    def __init__(self, problem: Problem, P0, aux=None, rule: str = "gn",
+                 backend: str = "auto", max_step: float = 0.5 / PAPER_EDGE,
+                 step_scale: float = 0.75, mu_pos: float | None = None):
+        pb = self.problem = problem
+        P0 = np.asarray(P0, float)
+        if P0.shape != (pb.m, pb.n, 3):
+            raise ValueError(f"start web has shape {P0.shape}, expected {(pb.m, pb.n, 3)}")
+        if rule not in ("gn", "lm"):
+            raise ValueError(f"rule must be 'gn' or 'lm', not {rule!r}")
+        self.rule = rule
+        self.lay = EN.layout(pb.kind, pb.m, pb.n)
+        self.origin = P0.reshape(-1, 3).mean(axis=0)
+        self.L = float(pb.L)
+        self.X = self._to_internal(P0.reshape(-1, 3))
+        if aux is None:
+            aux, _ = EN.minimize_aux(self.X, self.lay)
+        self.aux = np.array(aux, float)
+        s2 = PAPER_EDGE ** 2
+        w = pb.weights
+        self.w_fair, self.w_appro = w.fair * s2, w.appro * s2
+        self.w_guide, self.w_target = w.guide * s2, w.target * s2
+        self.mu_pos = (GN_MU_POS if mu_pos is None else mu_pos) * s2
+        self.mu_aux = GN_MU_AUX
+        self.max_step, self.step_scale = max_step, step_scale
+        self._build_linear()
+        self._build_system(backend)
+        self.mu = None  # LM damping, set at the first LM step
+        self.nu = 2.0
+        self.history = []
+        self.nit = 0
+        self.timing = {"assembly": 0.0, "solve": 0.0}
+        self.message = ""
+        self._E = self._energy(self.X, self.aux)
+        self.best = (self._E["total"], self.X.copy(), self.aux.copy())
+
+    # ------------------------------------------------------------------ units
+    def _to_internal(self, X):
+        return (np.asarray(X, float) - self.origin) / self.L
+
+    def _to_input(self, X):
+        return X * self.L + self.origin
+
+    @property
+    def web(self) -> np.ndarray:
+        """Best positions so far, (m, n, 3) in input units."""
+        return self._to_input(self.best[1]).reshape(self.problem.m, self.problem.n, 3)
+
+    @property
+    def best_aux(self) -> np.ndarray:
+        return self.best[2]
+
+    # --------------------------------------------------------- linear terms
+    def _build_linear(self):
+        """Fairness, approximation and target terms: residual rows
+        sqrt(w) (A X - Y), A sparse (rows, N), the same for x, y, z."""
+        pb = self.problem
+        m, n, N = pb.m, pb.n, pb.m * pb.n
+        rows, cols, vals, Y, wts = [], [], [], [], []
+        nrow = 0
+        for f in W.FAMILIES:
+            a, i, b = W.polyline_triples(m, n, f)
+            k = np.arange(nrow, nrow + i.size)
+            rows += [k, k, k]
+            cols += [i, a, b]
+            vals += [np.full(i.size, 2.0), -np.ones(i.size), -np.ones(i.size)]
+            Y.append(np.zeros((i.size, 3)))
+            wts.append(np.full(i.size, self.w_fair))
+            nrow += i.size
+        for ids, pos, w in ((pb.appro_ids, pb.appro_pos, self.w_appro),
+                            (pb.target_ids, pb.target_pos, self.w_target)):
+            ids = np.asarray(ids, int)
+            if ids.size == 0:
+                continue
+            k = np.arange(nrow, nrow + ids.size)
+            rows.append(k)
+            cols.append(ids)
+            vals.append(np.ones(ids.size))
+            Y.append(self._to_internal(np.asarray(pos, float).reshape(-1, 3)))
+            wts.append(np.full(ids.size, w))
+            nrow += ids.size
+        if pb.guide is not None:  # row 0 of the guided column is pinned to g_0
+            k = np.array([nrow])
+            rows.append(k)
+            cols.append(np.array([pb.guide.column]))
+            vals.append(np.ones(1))
+            Y.append(self._to_internal(np.asarray(pb.guide.points, float)[:1]))
+            wts.append(np.full(1, self.w_guide))
+            nrow += 1
+        A = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                          shape=(nrow, N))
+        self.A_lin = A
+        self.Y_lin = np.concatenate(Y)
+        self.sw_lin = np.sqrt(np.concatenate(wts))
+        self.H_lin = (A.T @ sp.diags(self.sw_lin ** 2) @ A).tocoo()
+        if pb.guide is not None:
+            self.guide_pts = self._to_internal(pb.guide.points)
+            self.guide_ids = np.arange(1, m) * n + pb.guide.column
+        else:
+            self.guide_ids = np.zeros(0, int)
+
+    def _build_system(self, backend):
+        pb = self.problem
+        S = self.lay.S
+        a, b = linsys.stencil_pairs(S)
+        H = self.H_lin
+        pairs = (np.concatenate([a, H.row]), np.concatenate([b, H.col]))
+        self.sys = linsys.make_system(pb.m, pb.n, pairs, backend)
+        size = self.sys.size
+        # scatter index of the local 21x21 Schur blocks of every interior vertex
+        Sa = np.repeat(S[:, :, None], 7, axis=2)  # (K, 7, 7): row vertex
+        Sb = np.repeat(S[:, None, :], 7, axis=1)  # column vertex
+        idx = self.sys.block_index(Sa, Sb)  # (K, 7, 7, 3, 3)
+        self.idx_local = idx.transpose(0, 1, 3, 2, 4).reshape(S.shape[0], -1)
+        # constant linear part (fairness, approximation, targets), in storage
+        li = self.sys.block_index(H.row, H.col)  # (nnz, 3, 3)
+        eye = np.eye(3)
+        self.data_lin = np.bincount(li.ravel(), weights=(H.data[:, None, None] * eye).ravel(),
+                                    minlength=size + 1)
+        self.idx_diag = self.sys.diag_index()
+        self.dof_local = (3 * S[:, :, None] + np.arange(3)).reshape(S.shape[0], -1)
+        if self.guide_ids.size:
+            self.idx_guide = self.sys.block_index(self.guide_ids, self.guide_ids)
+
+    # -------------------------------------------------------------- energy
+    def _guide_terms(self, X):
+        """Guide residuals sqrt(3 w) (p - g) per guided row (Eq. 18: with g the
+        foot point, (p - g) is orthogonal to the tangent t, so the paper's two
+        terms sum to 3 |p - g|^2), and their Jacobians sqrt(3 w)(I - t t^T).
+        Vertices whose foot would lie beyond the guide's end are skipped."""
+        G = self.guide_pts
+        p = X[self.guide_ids]  # (R, 3)
+        a, d = G[:-1], np.diff(G, axis=0)  # segments
+        dd = np.einsum("sj,sj->s", d, d)
+        t = np.clip(np.einsum("rsj,sj->rs", p[:, None] - a[None], d) / dd, 0.0, 1.0)
+        foot = a[None] + t[..., None] * d[None]
+        dist = np.linalg.norm(p[:, None] - foot, axis=2)
+        s = np.argmin(dist, axis=1)
+        rr = np.arange(p.shape[0])
+        ts = t[rr, s]
+        beyond = (s == G.shape[0] - 2) & (ts >= 1.0)
+        g = foot[rr, s]
+        tan = d[s] / np.sqrt(dd[s])[:, None]
+        inside = (ts > 0.0) & (ts < 1.0)
+        c = np.sqrt(3 * self.w_guide)
+        res = c * (p - g)
+        J = c * (np.eye(3)[None] - inside[:, None, None] * tan[:, :, None] * tan[:, None, :])
+        res[beyond] = 0.0
+        J[beyond] = 0.0
+        return res, J
+
+    def _energy(self, X, aux):
+        """Energy parts at (X, aux): E_c, weighted E_fair etc., total."""
+        r = EN.residuals(X, aux, self.lay, jac=False)
+        Ec = float(np.einsum("kr,kr->", r, r))
+        rl = (self.A_lin @ X - self.Y_lin) * self.sw_lin[:, None]
+        El = float(np.einsum("kj,kj->", rl, rl))
+        Eg = 0.0
+        if self.guide_ids.size:
+            rg, _ = self._guide_terms(X)
+            Eg = float(np.einsum("kj,kj->", rg, rg))
+        tot = Ec + El + Eg
+        return {"E_c": Ec, "E_lin": El, "E_guide": Eg, "total": tot}
+
+    # ---------------------------------------------------------------- step
+    def _assemble(self, mu_p, mu_a):
+        """Schur-reduced normal equations at the current state.
+
+        Returns (data, rhs, Zp, Zg, g_full_dot): storage data of
+        S = H_pp - H_pa H_aa^-1 H_ap, its right-hand side, and the per-vertex
+        back-substitution factors da = -Zg - Zp dp_loc.
+        """
+        lay = self.lay
+        K, A = lay.K, lay.n_aux
+        r, Jp, Ja = EN.residuals(self.X, self.aux, lay)
+        Jp = Jp.reshape(K, lay.n_res, 21)
+        JpT = np.ascontiguousarray(Jp.transpose(0, 2, 1))  # contiguous: batched matmul is 10x faster
+        Hpp = JpT @ Jp  # (K, 21, 21)
+        Hpa = JpT @ Ja  # (K, 21, A)
+        Haa = Ja.transpose(0, 2, 1) @ Ja + mu_a * np.eye(A)
+        gp = np.einsum("kri,kr->ki", Jp, r)
+        ga = np.einsum("kra,kr->ka", Ja, r)
+        Hinv = spd_inverse(Haa)  # (K, A, A)
+        Zp = Hinv @ np.ascontiguousarray(Hpa.transpose(0, 2, 1))  # (K, A, 21)
+        Zg = np.einsum("kab,kb->ka", Hinv, ga)
+        M = Hpp - Hpa @ Zp
+        size = self.sys.size
+        data = np.bincount(self.idx_local.ravel(), weights=M.reshape(K, -1).ravel(),
+                           minlength=size + 1)
+        data += self.data_lin
+        data[self.idx_diag] += mu_p
+        rhs_loc = -gp + np.einsum("kia,ka->ki", Hpa, Zg)
+        rhs = np.bincount(self.dof_local.ravel(), weights=rhs_loc.ravel(),
+                          minlength=3 * self.problem.m * self.problem.n)
+        # linear terms: gradient A^T W (A X - Y)
+        rl = (self.A_lin @ self.X - self.Y_lin) * (self.sw_lin ** 2)[:, None]
+        g_lin = (self.A_lin.T @ rl).ravel()
+        rhs -= g_lin
+        g_full_p = np.bincount(self.dof_local.ravel(), weights=gp.ravel(),
+                               minlength=rhs.size) + g_lin
+        if self.guide_ids.size:
+            rg, Jg = self._guide_terms(self.X)
+            Hg = np.transpose(Jg, (0, 2, 1)) @ Jg
+            np.add.at(data, self.idx_guide.ravel(), Hg.ravel())
+            gg = np.einsum("rji,rj->ri", Jg, rg)
+            dofs = (3 * self.guide_ids[:, None] + np.arange(3)).ravel()
+            np.add.at(rhs, dofs, -gg.ravel())
+            np.add.at(g_full_p, dofs, gg.ravel())
+        return data, rhs, Zp, Zg, g_full_p, ga
+
+    def _solve_step(self, mu_p, mu_a):
+        t0 = time.perf_counter()
+        data, rhs, Zp, Zg, gp, ga = self._assemble(mu_p, mu_a)
+        t1 = time.perf_counter()
+        dp = self.sys.solve(data, rhs)
+        da = -Zg - np.einsum("kaj,kj->ka", Zp, dp[self.dof_local])
+        t2 = time.perf_counter()
+        self.timing["assembly"] += t1 - t0
+        self.timing["solve"] += t2 - t1
+        return dp.reshape(-1, 3), da, gp, ga
+
+    def _record(self, E, mu, step, accepted):
+        rec = {"iteration": self.nit, "E_c": E["E_c"], "E_total": E["total"],
+               "E_fair_per_vertex": EN.fairness_per_vertex(
+                   self._to_input(self.X).reshape(self.problem.m, self.problem.n, 3)),
+               "damping": float(mu), "step": float(step), "accepted": bool(accepted)}
+        self.history.append(rec)
+        return rec
+
+    def step(self) -> dict:
+        """One iteration of the chosen rule; returns its history record."""
+        self.nit += 1
+        if self.rule == "gn":
+            return self._step_gn()
+        return self._step_lm()
+
+    def _keep_best(self, E):
+        if np.isfinite(E["total"]) and E["total"] < self.best[0]:
+            self.best = (E["total"], self.X.copy(), self.aux.copy())
+
+    def _step_gn(self):
+        try:
+            dp, da, _, _ = self._solve_step(self.mu_pos, self.mu_aux)
+        except np.linalg.LinAlgError as exc:
+            self.message = f"linear solve failed ({exc}); kept the best state"
+            raise _Breakdown(self.message) from exc
+        dp *= self.step_scale
+        da *= self.step_scale
+        norm = float(np.sqrt(np.einsum("ij,ij->", dp, dp) + np.einsum("ij,ij->", da, da)))
+        if not np.isfinite(norm):
+            self.message = "non-finite step; kept the best state"
+            raise _Breakdown(self.message)
+        if norm > self.max_step:
+            dp *= self.max_step / norm
+            da *= self.max_step / norm
+            norm = self.max_step
+        self.X = self.X + dp
+        self.aux = self.aux + da
+        E = self._energy(self.X, self.aux)
+        if not np.isfinite(E["total"]):
+            self.message = "energy became non-finite; kept the best state"
+            raise _Breakdown(self.message)
+        self._E = E
+        self._keep_best(E)
+        # GN has no acceptance test: the current state is the iterate, but the
+        # best one is what callers get if they stop here.
+        return self._record(E, self.mu_pos, norm, True)
+
+    def _step_lm(self):
+        E0 = self._E
+        if self.mu is None:
+            # Madsen-Nielsen start: tau * max diagonal of the normal matrix
+            data, *_ = self._assemble(0.0, 0.0)
+            self.mu = 1e-6 * max(float(data[self.idx_diag].max()), 1e-12)
+        for _ in range(30):
+            try:
+                dp, da, gp, ga = self._solve_step(self.mu, self.mu)
+            except np.linalg.LinAlgError:
+                self.mu *= self.nu
+                self.nu *= 2
+                continue
+            Xn, An = self.X + dp, self.aux + da
+            En = self._energy(Xn, An)
+            # gain ratio with F = E / 2: predicted decrease 1/2 h^T (mu h - g)
+            h = np.concatenate([dp.ravel(), da.ravel()])
+            g = np.concatenate([gp, ga.ravel()])
+            pred = 0.5 * float(h @ (self.mu * h - g))
+            actual = 0.5 * (E0["total"] - En["total"])
+            rho = actual / pred if pred > 0 else -1.0
+            norm = float(np.linalg.norm(h))
+            if np.isfinite(En["total"]) and rho > 0:
+                self.X, self.aux, self._E = Xn, An, En
+                self.mu *= max(1 / 3, 1 - (2 * rho - 1) ** 3)
+                self.nu = 2.0
+                self._keep_best(En)
+                return self._record(En, self.mu, norm, True)
+            self.mu *= self.nu
+            self.nu *= 2
+            if norm < 1e-14 * (1 + float(np.linalg.norm(self.X))):
+                break
+        return self._record(E0, self.mu, 0.0, False)
+
+    # ----------------------------------------------------------------- run
+    def run(self, iterations: int = 20, tolerance: float = 1e-5, rtol: float = 1e-10,
+            callback=None) -> SolveResult:
+        """Iterate until E_c <= tolerance, the relative change of the total
+        energy falls below rtol, ``iterations`` steps, or ``callback(record)``
+        returns True. Never returns NaN: on breakdown it keeps the best state."""
+        t0 = time.perf_counter()
+        status, msg = "max_iterations", f"stopped after {iterations} iterations"
+        start = self.nit
+        if self._E["E_c"] <= tolerance and tolerance > 0:
+            status, msg = "tolerance", f"E_c {self._E['E_c']:.3g} <= tolerance {tolerance:g}"
+            iterations = 0
+        prev = self._E["total"]
+        for _ in range(iterations):
+            try:
+                rec = self.step()
+            except _Breakdown as exc:
+                self.X, self.aux = self.best[1].copy(), self.best[2].copy()
+                self._E = self._energy(self.X, self.aux)
+                status, msg = "breakdown", str(exc)
+                break
+            if callback is not None and callback(rec):
+                status, msg = "callback", "stopped by the caller"
+                break
+            if tolerance > 0 and rec["E_c"] <= tolerance:
+                status, msg = "tolerance", f"E_c {rec['E_c']:.3g} <= tolerance {tolerance:g}"
+                break
+            if self.rule == "lm" and not rec["accepted"]:
+                status, msg = "no_progress", "no step lowers the energy any more"
+                break
+            if rtol > 0 and abs(prev - rec["E_total"]) <= rtol * max(abs(prev), 1e-300):
+                status, msg = "rtol", "relative energy change below rtol"
+                break
+            prev = rec["E_total"]
+        if self.rule == "gn":
+            # GN iterates may rise; callers get the best state seen
+            self.X, self.aux = self.best[1].copy(), self.best[2].copy()
+            self._E = self._energy(self.X, self.aux)
+        self.message = msg
+        Ec = self._E["E_c"]
+        return SolveResult(self.web, self.aux.copy(), Ec,
+                           bool(tolerance > 0 and Ec <= tolerance) or (tolerance == 0 and Ec == 0),
+                           status, msg, self.nit - start, self.history[start:],
+                           time.perf_counter() - t0)
+
+
+def spd_inverse(H: np.ndarray) -> np.ndarray:
+    """Inverses of a batch of small symmetric positive definite matrices
+    (K, A, A), through a batched Cholesky factor H = L L^T and L^-1 built by
+    forward substitution over the A columns (vectorized over K; numpy's
+    batched ``solve`` costs one LAPACK call per matrix, 15x slower here)."""
+    Lc = np.linalg.cholesky(H)
+    K, A, _ = H.shape
+    Li = np.zeros_like(H)
+    d = 1.0 / np.diagonal(Lc, axis1=1, axis2=2)  # (K, A)
+    for j in range(A):
+        # row j of L^-1: (e_j - sum_{k<j} L[j,k] Li[k,:]) / L[j,j]
+        Li[:, j, :] = -np.einsum("kc,kcb->kb", Lc[:, j, :j], Li[:, :j, :])
+        Li[:, j, j] += 1.0
+        Li[:, j, :] *= d[:, j, None]
+    return np.transpose(Li, (0, 2, 1)) @ Li
+
+
+class _Breakdown(RuntimeError):
+    """Internal: the iteration cannot continue (non-finite or singular)."""
