@@ -35,7 +35,9 @@ def _end_frame(V0, end: int):
     else:
         p, q, r = V0[-1], V0[-2], V0[-3]
     t = _unit(q - p)
-    b = np.cross(q - p, r - q)
+    # polyline binormal at the vertex next to the end, with the paper's and
+    # the reference code's sign: (p_{j-1} - p_j) x (p_{j+1} - p_j)
+    b = np.cross(p - q, r - q)
     if np.linalg.norm(b) < 1e-12 * np.linalg.norm(q - p) ** 2:
         raise InputError("V_0 is straight at its end: a guide curve cannot be aligned there")
     b = _unit(b)

@@ -74,13 +74,21 @@ class BandedSystem(_Base):
         self.ndof = 3 * self.N
         self.size = (self.bw + 1) * self.ndof
 
+    def block_index(self, U, V):
+        # vertex-level order first: avoids a divmod over every entry
+        k = np.arange(3)
+        i = 3 * self.order[np.asarray(U)][..., None, None] + k[:, None]
+        j = 3 * self.order[np.asarray(V)][..., None, None] + k[None, :]
+        return self._flat(i, j)
+
+    def _flat(self, i, j):
+        ok = (i >= j) & (i - j <= self.bw)
+        return np.where(ok, (i - j) * self.ndof + j, self.size)
+
     def entry_index(self, I, J):
         vi, ki = np.divmod(I, 3)
         vj, kj = np.divmod(J, 3)
-        i = 3 * self.order[vi] + ki
-        j = 3 * self.order[vj] + kj
-        ok = (i >= j) & (i - j <= self.bw)
-        return np.where(ok, (i - j) * self.ndof + j, self.size)
+        return self._flat(3 * self.order[vi] + ki, 3 * self.order[vj] + kj)
 
     def solve(self, data: np.ndarray, rhs: np.ndarray) -> np.ndarray:
         """Solve A x = rhs; rhs in dof order (3N,). Raises LinAlgError if A is

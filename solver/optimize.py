@@ -308,7 +308,7 @@ class Solver:
         Haa = Ja.transpose(0, 2, 1) @ Ja + mu_a * np.eye(A)
         gp = np.einsum("kri,kr->ki", Jp, r)
         ga = np.einsum("kra,kr->ka", Ja, r)
-        Hinv = spd_inverse(Haa)  # (K, A, A)
+        Hinv = EN.spd_inverse(Haa)  # (K, A, A)
         Zp = Hinv @ np.ascontiguousarray(Hpa.transpose(0, 2, 1))  # (K, A, 21)
         Zg = np.einsum("kab,kb->ka", Hinv, ga)
         M = Hpp - Hpa @ Zp
@@ -472,23 +472,6 @@ class Solver:
                            bool(tolerance > 0 and Ec <= tolerance) or (tolerance == 0 and Ec == 0),
                            status, msg, self.nit - start, self.history[start:],
                            time.perf_counter() - t0)
-
-
-def spd_inverse(H: np.ndarray) -> np.ndarray:
-    """Inverses of a batch of small symmetric positive definite matrices
-    (K, A, A), through a batched Cholesky factor H = L L^T and L^-1 built by
-    forward substitution over the A columns (vectorized over K; numpy's
-    batched ``solve`` costs one LAPACK call per matrix, 15x slower here)."""
-    Lc = np.linalg.cholesky(H)
-    K, A, _ = H.shape
-    Li = np.zeros_like(H)
-    d = 1.0 / np.diagonal(Lc, axis1=1, axis2=2)  # (K, A)
-    for j in range(A):
-        # row j of L^-1: (e_j - sum_{k<j} L[j,k] Li[k,:]) / L[j,j]
-        Li[:, j, :] = -np.einsum("kc,kcb->kb", Lc[:, j, :j], Li[:, :j, :])
-        Li[:, j, j] += 1.0
-        Li[:, j, :] *= d[:, j, None]
-    return np.transpose(Li, (0, 2, 1)) @ Li
 
 
 class _Breakdown(RuntimeError):

@@ -1,0 +1,154 @@
+"""Command line: ``python -m solver design ...`` and ``python -m solver evaluate ...``.
+
+Progress goes to stderr (none with ``--quiet``); ``--json`` prints one JSON
+object on one line as the last line of stdout. Bad input exits with code 2
+and one line on stderr naming the problem, and writes no output file.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+
+import numpy as np
+
+from . import design as DS
+from . import objio
+from .energy import evaluate
+from .errors import InputError
+
+EXIT_BAD_INPUT = 2
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, exit 2, like every other bad input
+        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message}\n")
+
+
+def _design_parser(sub):
+    p = sub.add_parser("design", help="build a web from a curve, a strip or a web",
+                       description="Build a GGG, AGG or AAG web (see README).")
+    A = p.add_argument
+    A("--kind", type=str.upper, choices=DS.CHOICES["kind"])
+    src = p.add_mutually_exclusive_group()
+    src.add_argument("--curve", help="first curve V_0 (curve OBJ)")
+    src.add_argument("--strip", help="first strip (2-row web OBJ)")
+    src.add_argument("--web", help="existing web (web OBJ) to grow or optimize")
+    A("--curve2", help="second curve V_1 (with --curve; paper Fig. 21)")
+    A("--cols", type=int, help="resample curves to N points; row length of header-less web files")
+    A("--diagonal", choices=DS.CHOICES["diagonal"])
+    A("--guide", help="guide curve (curve OBJ) for AGG and GGG")
+    A("--guide-angle", type=float, help="align the guide: angle of its first edge, degrees")
+    A("--guide-rotation", type=float, help="align the guide: rotation about its first edge, degrees")
+    A("--rows", type=int, help="total row count of the result")
+    A("--iterations", type=int, help="solver iterations per optimization round (0: propagate only)")
+    A("--tolerance", type=float, help="stop when E_c <= X (0: run every iteration)")
+    A("--optimize-every", type=int, help="optimize after every K new rows")
+    A("--sweeps", type=int, help="adjustment sweeps per new row (AGG, AAG)")
+    A("--lambda-fair", type=float)
+    A("--lambda-appro", type=float)
+    A("--lambda-guide", type=float)
+    A("--approximate", choices=DS.CHOICES["approximate"])
+    A("--flip-side", action="store_const", const=True, default=None)
+    A("--width-start", type=float)
+    A("--width-end", type=float)
+    A("--tilt-start", type=float)
+    A("--tilt-end", type=float)
+    A("--propagation", choices=DS.CHOICES["propagation"])
+    A("--energy", choices=DS.CHOICES["energy"])
+    A("--optimizer", choices=DS.CHOICES["optimizer"])
+    A("--config", help="JSON design file (keys: long flag names; flags override it)")
+    A("--out", help="output web OBJ")
+    A("--report", help="output report JSON")
+    A("--quiet", action="store_const", const=True, default=None)
+    A("--json", action="store_true", help="print the report as one JSON line")
+    return p
+
+
+def _evaluate_parser(sub):
+    p = sub.add_parser("evaluate", help="evaluate a web OBJ",
+                       description="Report E_c, fairness and angle errors of a web.")
+    p.add_argument("web")
+    p.add_argument("--kind", type=str.upper, choices=DS.CHOICES["kind"])
+    p.add_argument("--cols", type=int)
+    p.add_argument("--diagonal", choices=DS.CHOICES["diagonal"], default="auto")
+    p.add_argument("--json", action="store_true")
+    return p
+
+
+def _jsonable(x):
+    if isinstance(x, dict):
+        return {k: _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, np.generic):
+        return x.item()
+    if isinstance(x, float) and not np.isfinite(x):
+        return None
+    return x
+
+
+def cmd_design(args) -> int:
+    design = {}
+    if args.config:
+        design.update(DS.load_config(args.config))
+    for k, v in vars(args).items():
+        if k in ("command", "config", "json") or v is None:
+            continue
+        design[k.replace("_", "-")] = v
+    d = DS.normalize(design)
+    if not d["out"]:
+        raise InputError("no output file: give --out WEB.obj")
+    quiet = bool(d["quiet"])
+    log = None if quiet else (lambda msg: print(msg, file=sys.stderr, flush=True))
+    session, report = DS.run(d, log)
+    objio.write_web_obj(d["out"], session.P, session.kind)
+    report = _jsonable(report)
+    if d["report"]:
+        tmp = d["report"] + ".tmp"
+        with open(tmp, "w", encoding="utf-8") as fh:
+            json.dump(report, fh, indent=1)
+        os.replace(tmp, d["report"])
+    if args.json:
+        print(json.dumps(report))
+    return 0
+
+
+def cmd_evaluate(args) -> int:
+    P, header = objio.read_web_obj(args.web, cols=args.cols, kind=args.kind)
+    kind = args.kind or header.get("kind")
+    if not kind:
+        raise InputError(f"{args.web} has no gridshell-web header: give --kind GGG, AGG or AAG")
+    ev = evaluate(P, kind, args.diagonal)
+    rep = _jsonable(ev.as_dict())
+    if args.json:
+        print(json.dumps(rep))
+    else:
+        a = ev.angle_deg
+        print(f"{ev.kind} web {ev.rows} x {ev.cols}, W on the {ev.diagonal} diagonal")
+        print(f"E_c               {ev.E_c:.6g}")
+        print(f"E_fair per vertex {ev.E_fair_per_vertex:.6g}")
+        print(f"bbd               {ev.bbd:.6g}")
+        for f in ("V", "U", "W"):
+            print(f"angle error {f}     max {a[f]['max']:.4g} deg, mean {a[f]['mean']:.4g} deg")
+    return 0
+
+
+def main(argv=None) -> int:
+    p = _Parser(prog="python -m solver",
+                description="Gridshell Webs solver: GGG, AGG and AAG webs by propagation.")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    _design_parser(sub)
+    _evaluate_parser(sub)
+    args = p.parse_args(argv)
+    try:
+        if args.command == "design":
+            return cmd_design(args)
+        return cmd_evaluate(args)
+    except InputError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("error: interrupted", file=sys.stderr)
+        return 130

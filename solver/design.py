@@ -1,0 +1,279 @@
+"""A whole design run: inputs -> first strip -> growth -> polish -> report.
+
+A *design* is a flat dict whose keys are the command line's long flag names
+(``"kind"``, ``"rows"``, ``"lambda-fair"``, ...; underscores are accepted for
+dashes). The same dict is the JSON design file of ``--config``, the
+``design`` entry of every report, and what the Blender presets save, so any
+run can be repeated.
+"""
+from __future__ import annotations
+
+import json
+import time
+
+import numpy as np
+
+from . import curves as CV
+from . import guide as GD
+from . import objio
+from . import optimize as OPT
+from . import strip as ST
+from . import web as W
+from .errors import InputError
+from .session import GROW_ITERATIONS, Settings, WebSession
+
+#: Every design key with its default. None means "not given".
+DEFAULTS = {
+    "kind": None, "curve": None, "curve2": None, "strip": None, "web": None,
+    "cols": None, "diagonal": "auto", "guide": None, "guide-angle": None,
+    "guide-rotation": None, "rows": None, "iterations": GROW_ITERATIONS,
+    "tolerance": 1e-5, "optimize-every": 1, "sweeps": 10,
+    "lambda-fair": None, "lambda-appro": None, "lambda-guide": None,
+    "approximate": None, "flip-side": False, "width-start": 1.0, "width-end": 1.0,
+    "tilt-start": 0.0, "tilt-end": 0.0, "propagation": "paper",
+    "energy": "osculating", "optimizer": "auto", "out": None, "report": None,
+    "quiet": False,
+}
+
+CHOICES = {
+    "kind": tuple(W.KINDS), "diagonal": ("auto", "main", "mirrored"),
+    "approximate": ("curve", "strip", "none"), "propagation": ("paper", "offset"),
+    "energy": ("osculating", "angle"), "optimizer": ("auto", "gn", "lm"),
+}
+
+#: How many times the polish may lower λ_appro and λ_guide (x 0.1 each), as
+#: the paper does once the web has its size, when the user did not set them.
+POLISH_ROUNDS = 3
+
+
+def normalize(design: dict) -> dict:
+    """Design with every key present, dashes in keys, values checked.
+    Raises InputError naming a bad key or value."""
+    out = dict(DEFAULTS)
+    for k, v in (design or {}).items():
+        key = k.replace("_", "-")
+        if key == "config":
+            continue
+        if key not in DEFAULTS:
+            raise InputError(f"unknown design key {k!r}: see `python -m solver design --help`")
+        out[key] = v
+    for key, ch in CHOICES.items():
+        v = out[key]
+        if v is None:
+            continue
+        v = str(v).upper() if key == "kind" else str(v)
+        if v not in ch:
+            raise InputError(f"{key} must be one of {', '.join(ch)}, not {out[key]!r}")
+        out[key] = v
+    if out["kind"] is None:
+        raise InputError("no web kind: give --kind GGG, AGG or AAG")
+    for key in ("rows", "cols", "iterations", "optimize-every", "sweeps"):
+        if out[key] is not None:
+            try:
+                out[key] = int(out[key])
+            except (TypeError, ValueError):
+                raise InputError(f"{key} must be a whole number, not {out[key]!r}") from None
+            if out[key] < 0:
+                raise InputError(f"{key} must not be negative ({out[key]})")
+    for key in ("tolerance", "lambda-fair", "lambda-appro", "lambda-guide", "width-start",
+                "width-end", "tilt-start", "tilt-end", "guide-angle", "guide-rotation"):
+        if out[key] is not None:
+            try:
+                out[key] = float(out[key])
+            except (TypeError, ValueError):
+                raise InputError(f"{key} must be a number, not {out[key]!r}") from None
+            if not np.isfinite(out[key]):
+                raise InputError(f"{key} must be finite, not {out[key]!r}")
+    for key in ("lambda-fair", "lambda-appro", "lambda-guide", "tolerance"):
+        if out[key] is not None and out[key] < 0:
+            raise InputError(f"{key} must not be negative ({out[key]})")
+    if out["cols"] is not None and out["cols"] < 4:
+        raise InputError(f"cols must be at least 4, not {out['cols']}")
+    sources = [k for k in ("curve", "strip", "web") if out[k]]
+    if len(sources) != 1:
+        raise InputError("give exactly one input: --curve F.obj, --strip F.obj or --web F.obj")
+    if out["curve2"] and not out["curve"]:
+        raise InputError("--curve2 goes with --curve")
+    if out["rows"] is None:
+        raise InputError("no row count: give --rows M (the total number of rows)")
+    if out["guide"] and out["kind"] == "AAG":
+        raise InputError("guide curves steer AGG and GGG webs; AAG webs cannot take one (paper §3.2)")
+    if out["energy"] == "angle" and out["kind"] != "GGG":
+        raise InputError("--energy angle is Sauer's GGG energy (paper Eq. 23): use it with --kind GGG")
+    return out
+
+
+def load_config(path: str) -> dict:
+    """Read a JSON design file (keys: long flag names)."""
+    try:
+        with open(path, encoding="utf-8") as fh:
+            d = json.load(fh)
+    except FileNotFoundError:
+        raise InputError(f"design file not found: {path}") from None
+    except json.JSONDecodeError as exc:
+        raise InputError(f"design file {path} is not valid JSON: {exc}") from None
+    if not isinstance(d, dict):
+        raise InputError(f"design file {path} must hold one JSON object")
+    return d
+
+
+def _weights(d: dict):
+    w = OPT.Weights()
+    given = []
+    for key, attr in (("lambda-fair", "fair"), ("lambda-appro", "appro"), ("lambda-guide", "guide")):
+        if d[key] is not None:
+            setattr(w, attr, float(d[key]))
+            given.append(attr)
+    return w, tuple(given)
+
+
+def _read_curve(path, cols, name):
+    X = objio.read_curve_obj(path)
+    CV.check_curve(X, name=name)
+    if cols:
+        X = CV.resample(X, cols)
+        CV.check_curve(X, name=name)
+    return X
+
+
+def build_session(d: dict, log=None):
+    """Build the :class:`WebSession` of a normalized design; returns
+    (session, info) with info = {"reversed", "diagonal"}."""
+    kind = d["kind"]
+    info = {"reversed": False, "diagonal": "main"}
+    guide_pts = None
+    if d["guide"]:
+        guide_pts = objio.read_curve_obj(d["guide"])
+        CV.check_curve(guide_pts, name="guide curve")
+        CV.check_no_inflection(guide_pts, name="guide curve",
+                               reason="a guide curve must be free of inflections (paper §3.2)")
+    if d["curve"]:
+        V0 = _read_curve(d["curve"], d["cols"], "V_0")
+        V1 = _read_curve(d["curve2"], None, "V_1") if d["curve2"] else None
+        column = None
+        if guide_pts is not None:
+            if d["guide-angle"] is not None or d["guide-rotation"] is not None:
+                guide_pts = GD.align_guide(guide_pts, V0, kind, d["guide-angle"] or 0.0,
+                                           d["guide-rotation"] or 0.0)
+            rev, column = GD.attach_guide(guide_pts, V0)
+            if rev:
+                V0 = V0[::-1].copy()
+                V1 = None if V1 is None else V1[::-1].copy()
+                info["reversed"] = True
+                if log:
+                    log("reversed V_0 so the guide leans with the boundary column it steers")
+        if kind == "AAG":
+            CV.check_no_inflection(V0, name="V_0")
+        if V1 is not None:
+            P = ST.strip_from_two_curves(V0, V1)
+        else:
+            P = ST.first_strip(V0, kind, flip_side=bool(d["flip-side"]),
+                               width_start=d["width-start"], width_end=d["width-end"],
+                               tilt_start=d["tilt-start"], tilt_end=d["tilt-end"])
+        default_appro = "curve"
+    else:
+        path = d["strip"] or d["web"]
+        P, header = objio.read_web_obj(path, cols=d["cols"], kind=kind)
+        if d["strip"] and P.shape[0] != 2:
+            raise InputError(f"--strip expects a 2-row strip, {path} has {P.shape[0]} rows "
+                             "(use --web for a web)")
+        diag = d["diagonal"]
+        if diag == "auto":
+            diag = "main"
+            if P.shape[0] >= 3:
+                from .energy import evaluate
+                diag = evaluate(P, kind, "auto").diagonal
+        if diag == "mirrored":
+            P = W.mirror(P)
+        info["diagonal"] = diag
+        column = None
+        if guide_pts is not None:
+            rev, column = GD.attach_guide(guide_pts, P[0])
+            if rev:
+                raise InputError("the guide curve leans against the boundary column at its end of "
+                                 "V_0: start it at the other end of V_0")
+        if kind == "AAG":
+            CV.check_no_inflection(P[0], name="V_0")
+        default_appro = "curve" if (kind == "AGG" and guide_pts is not None) else "strip"
+    if d["curve"] and kind == "AGG" and guide_pts is not None:
+        default_appro = "curve"
+    appro = d["approximate"] or default_appro
+    n = P.shape[1]
+    ids = {"curve": np.arange(n), "strip": np.arange(min(2, P.shape[0]) * n),
+           "none": np.zeros(0, int)}[appro]
+    weights, given = _weights(d)
+    st = Settings(kind=kind, iterations=d["iterations"], tolerance=d["tolerance"],
+                  optimize_every=d["optimize-every"], sweeps=d["sweeps"],
+                  propagation=d["propagation"], optimizer=d["optimizer"],
+                  weights=weights, given=given)
+    guide = OPT.Guide(guide_pts, column) if guide_pts is not None else None
+    s = WebSession(P, st, ids, P.reshape(-1, 3)[ids], guide)
+    info["approximate"] = appro
+    return s, info
+
+
+def polish(session: WebSession, log=None):
+    """Generator: the finishing LM rounds on a web of its final size, lowering
+    λ_appro and λ_guide (x 0.1) between rounds where the user did not set
+    them, as the paper does, until E_c <= tolerance. Yields iteration records."""
+    st = session.settings
+    w = OPT.Weights(**vars(st.weights))
+    for rnd in range(POLISH_ROUNDS + 1):
+        for rec in session.optimize_steps(st.iterations, rule=None, weights=w):
+            yield rec
+        if session.status == "tolerance" or session.status.startswith("breakdown"):
+            return
+        lowered = False
+        for attr in ("appro", "guide"):
+            if attr not in st.given and getattr(w, attr) > 0 and rnd < POLISH_ROUNDS:
+                setattr(w, attr, getattr(w, attr) * 0.1)
+                lowered = True
+        if not lowered:
+            return
+        if log:
+            log(f"polish: lowered λ_appro to {w.appro:g}, λ_guide to {w.guide:g}")
+    st.final_weights = w
+
+
+def run(design: dict, log=None):
+    """Run a design end to end. Returns (session, report). Writes nothing."""
+    t0 = time.perf_counter()
+    d = normalize(design)
+    if d["energy"] == "angle":
+        raise InputError("--energy angle (Sauer's E_angle baseline) is not available yet: "
+                         "use --energy osculating")
+    s, info = build_session(d, log)
+    m0 = s.shape[0]
+    if d["rows"] < m0:
+        raise InputError(f"--rows {d['rows']} is fewer than the {m0} rows the input already has")
+    grow = d["rows"] - m0
+    last = time.perf_counter()
+    for what, val in s.grow_steps(grow):
+        if what == "row" and log:
+            pass
+        if what == "iteration" and log and time.perf_counter() - last > 1.0:
+            log(f"row {val['rows']}/{d['rows']}: E_c {val['E_c']:.3g}")
+            last = time.perf_counter()
+    if d["iterations"] > 0:
+        for rec in polish(s, log):
+            pass
+    ev = s.evaluate()
+    tol = d["tolerance"]
+    report = dict(ev.as_dict())
+    report.update({
+        "diagonal": info["diagonal"], "reversed": info["reversed"],
+        "approximate": info["approximate"],
+        "converged": bool(ev.E_c <= tol) if tol > 0 else False,
+        "iterations": s.iterations,
+        "seconds": {"propagation": s.seconds["propagation"],
+                    "optimization": s.seconds["optimization"],
+                    "total": time.perf_counter() - t0},
+        "weights": s.settings.weights.as_dict(),
+        "history": s.history,
+        "design": {k: v for k, v in d.items() if k not in ("quiet",)},
+    })
+    if log:
+        log(f"{ev.kind} {ev.rows}x{ev.cols}: E_c {ev.E_c:.3g}, "
+            f"E_fair/|V| {ev.E_fair_per_vertex:.3g}, {s.iterations} iterations, "
+            f"{report['seconds']['total']:.1f} s")
+    return s, report

@@ -1,0 +1,199 @@
+"""A web under construction: propagate rows, optimize, resume.
+
+:class:`WebSession` holds everything needed to continue working on a web —
+its positions and auxiliaries, the first-strip approximation targets, the
+guide curve, weights and history — and exposes the work as *generators* that
+yield after every row and every solver iteration. The command line simply
+exhausts them; the Blender operators run them step by step from a modal timer
+(so Esc can stop at any yield, keeping the last good state), and the drag tool
+calls :meth:`WebSession.drag_step`.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import energy as EN
+from . import optimize as OPT
+from . import propagate as PR
+from . import web as W
+from .errors import InputError
+
+#: Iterations per optimization round during growth (notes: about 20 per row).
+GROW_ITERATIONS = 20
+
+
+@dataclass
+class Settings:
+    """Solver settings of a session (the design file's solver part)."""
+
+    kind: str = "GGG"
+    iterations: int = GROW_ITERATIONS
+    tolerance: float = 1e-5
+    optimize_every: int = 1
+    sweeps: int = 10
+    propagation: str = "paper"
+    optimizer: str = "auto"
+    weights: OPT.Weights = field(default_factory=OPT.Weights)
+    #: weights the user gave explicitly (these are never lowered automatically)
+    given: tuple = ()
+    ggg_normal: str = "chord"
+
+
+class WebSession:
+    """State of one web.
+
+    P: (m, n, 3) positions in input units (row 0 = V_0); appro_ids (k,) and
+    appro_pos (k, 3): first-strip approximation targets (Eq. 10); guide: an
+    optional :class:`solver.optimize.Guide`; L: reference length (V_0's mean
+    edge length when the session was created; kept fixed so that adding rows
+    does not change the units of the residuals).
+    """
+
+    def __init__(self, P, settings: Settings, appro_ids=None, appro_pos=None,
+                 guide: OPT.Guide | None = None, L: float | None = None):
+        P = np.asarray(P, float)
+        if P.ndim != 3 or P.shape[2] != 3 or P.shape[0] < 2 or P.shape[1] < 4:
+            raise InputError(f"a web needs at least 2 rows of 4 vertices, got shape {P.shape}")
+        if not np.all(np.isfinite(P)):
+            raise InputError("the web contains NaN or infinite coordinates")
+        self.settings = settings
+        settings.kind = W.check_kind(settings.kind)
+        self.P = P.copy()
+        self.appro_ids = np.zeros(0, int) if appro_ids is None else np.asarray(appro_ids, int)
+        self.appro_pos = np.zeros((0, 3)) if appro_pos is None else np.asarray(appro_pos, float)
+        self.guide = guide
+        self.L = float(L) if L else W.reference_length(P[0])
+        self.aux = None  # (K, A) for the current size, or None
+        self.targets = (np.zeros(0, int), np.zeros((0, 3)))
+        self.history = []
+        self.seconds = {"propagation": 0.0, "optimization": 0.0}
+        self.iterations = 0
+        self.status = ""
+
+    # ------------------------------------------------------------ accessors
+    @property
+    def kind(self):
+        return self.settings.kind
+
+    @property
+    def shape(self):
+        return self.P.shape[:2]
+
+    def problem(self, weights=None) -> OPT.Problem:
+        m, n = self.shape
+        return OPT.Problem(self.kind, m, n, self.L, weights or self.settings.weights,
+                           self.appro_ids, self.appro_pos,
+                           self.targets[0], self.targets[1], self.guide)
+
+    def _aux_for_size(self):
+        """Auxiliaries for the current size: keep those of existing interior
+        vertices (interior ordering is row-major, so growing appends rows),
+        initialise the rest from the geometry."""
+        m, n = self.shape
+        lay = EN.layout(self.kind, m, n)
+        if self.aux is not None and self.aux.shape[0] == lay.K:
+            return self.aux
+        X = self.P.reshape(-1, 3)
+        aux = EN.init_aux(X, lay)
+        if self.aux is not None and self.aux.shape[0] < lay.K and self.aux.shape[1] == lay.n_aux:
+            aux[: self.aux.shape[0]] = self.aux
+        aux, _ = EN.minimize_aux(X, lay, aux, iterations=20)
+        return aux
+
+    # ----------------------------------------------------------- optimizing
+    def optimize_steps(self, iterations: int, rule: str | None = None,
+                       tolerance: float | None = None, weights=None, rtol: float = 1e-10,
+                       min_iterations: int = 0):
+        """Generator: run up to ``iterations`` solver iterations on the whole
+        web, yielding each iteration's history record. Stops early on E_c <=
+        tolerance or a stalled energy. ``rule``: 'gn' or 'lm' (default: the
+        settings' optimizer, 'auto' meaning 'lm', since this is a finished web)."""
+        m, n = self.shape
+        if min(m, n) < 3:
+            return
+        rule = rule or self.settings.optimizer
+        if rule == "auto":
+            rule = "lm"
+        tol = self.settings.tolerance if tolerance is None else tolerance
+        t0 = time.perf_counter()
+        solver = OPT.Solver(self.problem(weights), self.P, self._aux_for_size(), rule=rule)
+        prev = solver._E["total"]
+        it0 = self.iterations
+        try:
+            if tol > 0 and solver._E["E_c"] <= tol:
+                self.status = "tolerance"
+                return
+            for _ in range(iterations):
+                try:
+                    rec = solver.step()
+                except OPT._Breakdown as exc:
+                    self.status = f"breakdown: {exc}"
+                    break
+                self.iterations += 1
+                rec = dict(rec, rows=m)
+                self.history.append(rec)
+                self._take(solver)
+                self.seconds["optimization"] += time.perf_counter() - t0
+                t0 = time.perf_counter()
+                yield rec
+                if tol > 0 and rec["E_c"] <= tol:
+                    self.status = "tolerance"
+                    break
+                if rule == "lm" and not rec["accepted"]:
+                    self.status = "no_progress"
+                    break
+                if (rtol > 0 and self.iterations - it0 >= min_iterations
+                        and abs(prev - rec["E_total"]) <= rtol * max(abs(prev), 1e-300)):
+                    self.status = "rtol"
+                    break
+                prev = rec["E_total"]
+            else:
+                self.status = "max_iterations"
+        finally:
+            self._take(solver, best=True)
+            self.seconds["optimization"] += time.perf_counter() - t0
+
+    def _take(self, solver, best=False):
+        if best:
+            self.P = solver.web
+            self.aux = solver.best_aux.copy()
+        else:
+            self.P = solver._to_input(solver.X).reshape(self.P.shape)
+            self.aux = solver.aux.copy()
+
+    def optimize(self, iterations: int, **kw):
+        """Run :meth:`optimize_steps` to the end; returns the records."""
+        return list(self.optimize_steps(iterations, **kw))
+
+    # ----------------------------------------------------------- propagating
+    def grow_steps(self, rows: int):
+        """Generator: add ``rows`` rows, optimizing the whole web after every
+        ``optimize_every`` rows with the growth rule (fixed-damping GN unless
+        the optimizer is forced). Yields ("row", m) after each new row and
+        ("iteration", record) after each solver iteration."""
+        st = self.settings
+        rule = "gn" if st.optimizer == "auto" else st.optimizer
+        for k in range(rows):
+            t0 = time.perf_counter()
+            q = PR.propagate_row(self.P, self.kind, method=st.propagation, sweeps=st.sweeps,
+                                 ggg_normal=st.ggg_normal)
+            if not np.all(np.isfinite(q)):
+                raise InputError(f"propagation of row {self.shape[0]} failed (non-finite vertices)")
+            self.P = np.concatenate([self.P, q[None]], axis=0)
+            self.seconds["propagation"] += time.perf_counter() - t0
+            yield ("row", self.shape[0])
+            last = k == rows - 1
+            if st.iterations > 0 and ((k + 1) % max(st.optimize_every, 1) == 0 or last):
+                for rec in self.optimize_steps(st.iterations, rule=rule,
+                                               tolerance=st.tolerance * 0.1):
+                    yield ("iteration", rec)
+
+    def grow(self, rows: int):
+        return list(self.grow_steps(rows))
+
+    # ------------------------------------------------------------ reporting
+    def evaluate(self, diagonal="main") -> EN.Evaluation:
+        return EN.evaluate(self.P, self.kind, diagonal)
