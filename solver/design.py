@@ -1,5 +1,9 @@
 """A whole design run: inputs -> first strip -> growth -> polish -> report.
 
+Inputs (``curve``, ``curve2``, ``guide``, ``strip``, ``web``) are file paths
+or, for callers such as the Blender operators, NumPy arrays ((k, 3) curves,
+(m, n, 3) webs).
+
 A *design* is a flat dict whose keys are the command line's long flag names
 (``"kind"``, ``"rows"``, ``"lambda-fair"``, ...; underscores are accepted for
 dashes). The same dict is the JSON design file of ``--config``, the
@@ -89,14 +93,14 @@ def normalize(design: dict) -> dict:
             raise InputError(f"{key} must not be negative ({out[key]})")
     if out["cols"] is not None and out["cols"] < 4:
         raise InputError(f"cols must be at least 4, not {out['cols']}")
-    sources = [k for k in ("curve", "strip", "web") if out[k]]
+    sources = [k for k in ("curve", "strip", "web") if out[k] is not None]
     if len(sources) != 1:
         raise InputError("give exactly one input: --curve F.obj, --strip F.obj or --web F.obj")
-    if out["curve2"] and not out["curve"]:
+    if out["curve2"] is not None and out["curve"] is None:
         raise InputError("--curve2 goes with --curve")
     if out["rows"] is None:
         raise InputError("no row count: give --rows M (the total number of rows)")
-    if out["guide"] and out["kind"] == "AAG":
+    if out["guide"] is not None and out["kind"] == "AAG":
         raise InputError("guide curves steer AGG and GGG webs; AAG webs cannot take one (paper §3.2)")
     if out["energy"] == "angle" and out["kind"] != "GGG":
         raise InputError("--energy angle is Sauer's GGG energy (paper Eq. 23): use it with --kind GGG")
@@ -127,8 +131,15 @@ def _weights(d: dict):
     return w, tuple(given)
 
 
+def _load_curve(src):
+    """A curve given as a file path or as an (k, 3) array."""
+    if isinstance(src, (str, bytes)) or hasattr(src, "__fspath__"):
+        return objio.read_curve_obj(src)
+    return np.array(src, float)
+
+
 def _read_curve(path, cols, name):
-    X = objio.read_curve_obj(path)
+    X = _load_curve(path)
     CV.check_curve(X, name=name)
     if cols:
         X = CV.resample(X, cols)
@@ -142,14 +153,14 @@ def build_session(d: dict, log=None):
     kind = d["kind"]
     info = {"reversed": False, "diagonal": "main"}
     guide_pts = None
-    if d["guide"]:
-        guide_pts = objio.read_curve_obj(d["guide"])
+    if d["guide"] is not None:
+        guide_pts = _load_curve(d["guide"])
         CV.check_curve(guide_pts, name="guide curve")
         CV.check_no_inflection(guide_pts, name="guide curve",
                                reason="a guide curve must be free of inflections (paper §3.2)")
-    if d["curve"]:
+    if d["curve"] is not None:
         V0 = _read_curve(d["curve"], d["cols"], "V_0")
-        V1 = _read_curve(d["curve2"], None, "V_1") if d["curve2"] else None
+        V1 = _read_curve(d["curve2"], None, "V_1") if d["curve2"] is not None else None
         column = None
         if guide_pts is not None:
             if d["guide-angle"] is not None or d["guide-rotation"] is not None:
@@ -172,8 +183,14 @@ def build_session(d: dict, log=None):
                                tilt_start=d["tilt-start"], tilt_end=d["tilt-end"])
         default_appro = "curve"
     else:
-        path = d["strip"] or d["web"]
-        P, header = objio.read_web_obj(path, cols=d["cols"], kind=kind)
+        path = d["strip"] if d["strip"] is not None else d["web"]
+        if isinstance(path, np.ndarray):
+            P = np.array(path, float)
+            if P.ndim != 3 or P.shape[2] != 3:
+                raise InputError(f"a web array must have shape (rows, cols, 3), not {P.shape}")
+            path = "the input web"
+        else:
+            P, header = objio.read_web_obj(path, cols=d["cols"], kind=kind)
         if d["strip"] and P.shape[0] != 2:
             raise InputError(f"--strip expects a 2-row strip, {path} has {P.shape[0]} rows "
                              "(use --web for a web)")
@@ -195,7 +212,7 @@ def build_session(d: dict, log=None):
         if kind == "AAG":
             CV.check_no_inflection(P[0], name="V_0")
         default_appro = "curve" if (kind == "AGG" and guide_pts is not None) else "strip"
-    if d["curve"] and kind == "AGG" and guide_pts is not None:
+    if d["curve"] is not None and kind == "AGG" and guide_pts is not None:
         default_appro = "curve"
     appro = d["approximate"] or default_appro
     n = P.shape[1]
@@ -270,7 +287,8 @@ def run(design: dict, log=None):
                     "total": time.perf_counter() - t0},
         "weights": s.settings.weights.as_dict(),
         "history": s.history,
-        "design": {k: v for k, v in d.items() if k not in ("quiet",)},
+        "design": {k: (f"<array {'x'.join(map(str, v.shape))}>" if isinstance(v, np.ndarray) else v)
+                   for k, v in d.items() if k not in ("quiet",)},
     })
     if log:
         log(f"{ev.kind} {ev.rows}x{ev.cols}: E_c {ev.E_c:.3g}, "
