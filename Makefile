@@ -20,6 +20,7 @@ MAKEFLAGS += --no-print-directory
 # SciPy 1.15.3 is the one release that runs on Blender 4.2 (NumPy 1.24.3,
 # Python 3.11) and on 5.1+ (NumPy 2.3, Python 3.13); 1.16 needs NumPy >= 1.25.2.
 SCIPY_VERSION := 1.15.3
+THREADPOOLCTL_VERSION := 3.6.0
 PYTEST_VERSION := 9.2.0
 # The NumPy that each Blender release bundles (Blender's versions.cmake).
 # bpy 4.2 has no NumPy pin and bpy 5.3 would take NumPy 2.5 (which breaks
@@ -45,7 +46,7 @@ VERSION := $(shell sed -n 's/^version *= *"\([^"]*\)".*/\1/p' blender_manifest.t
 ZIP := dist/$(EXT_ID)-$(VERSION)-linux-x64.zip
 RELEASE_PLATFORMS := linux-x64 windows-x64 macos-arm64 macos-x64
 
-VENV_STAMP := .venv/.stamp-py311-numpy$(NUMPY_42)-scipy$(SCIPY_VERSION)-pytest$(PYTEST_VERSION)
+VENV_STAMP := .venv/.stamp-py311-numpy$(NUMPY_42)-scipy$(SCIPY_VERSION)-tpc$(THREADPOOLCTL_VERSION)-pytest$(PYTEST_VERSION)
 BPY42_STAMP := .venv-bpy42/.stamp-py311-bpy$(subst *,x,$(BPY_42))-numpy$(NUMPY_42)-pytest$(PYTEST_VERSION)
 BPY53_STAMP := .venv-bpy53/.stamp-py313-bpy$(BPY_53)-numpy$(NUMPY_53)-pytest$(PYTEST_VERSION)
 
@@ -92,7 +93,7 @@ venv: $(VENV_STAMP)
 $(VENV_STAMP):
 	@.venv/bin/python -c 'import sys; sys.exit(sys.version_info[:2] != (3, 11))' 2>/dev/null \
 	  || { rm -rf .venv; $(PYTHON311) -m venv .venv; }
-	.venv/bin/pip install $(PIP_FLAGS) numpy==$(NUMPY_42) scipy==$(SCIPY_VERSION) pytest==$(PYTEST_VERSION)
+	.venv/bin/pip install $(PIP_FLAGS) numpy==$(NUMPY_42) scipy==$(SCIPY_VERSION) threadpoolctl==$(THREADPOOLCTL_VERSION) pytest==$(PYTEST_VERSION)
 	@rm -f .venv/.stamp-*; touch $@
 
 # The bpy venvs deliberately have no SciPy: the add-on must get it from the

@@ -121,8 +121,15 @@ def load_config(path: str) -> dict:
     return d
 
 
+#: λ_fair default per kind where it differs from the paper's 1e-4. AGG: with
+#: 1e-4 the U geodesics of curve5's AGG web focus near row 30 and growth breaks
+#: down (E_c 2e-4 at 42 rows, bbd 22); 1e-3 grows to 42 rows with E_c 7.8e-6,
+#: bbd 4.0 (the paper's AGG web from curve5 stops at 28 rows, bbd 4.9).
+DEFAULT_FAIR = {"AGG": 1e-3}
+
+
 def _weights(d: dict):
-    w = OPT.Weights()
+    w = OPT.Weights(fair=DEFAULT_FAIR.get(d["kind"], OPT.Weights.fair))
     given = []
     for key, attr in (("lambda-fair", "fair"), ("lambda-appro", "appro"), ("lambda-guide", "guide")):
         if d[key] is not None:

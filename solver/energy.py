@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import web as W
+from ._blas import blas_threads
 
 #: Local stencil slot of each (family, side); slot 0 is the vertex itself.
 #: |e- x e+| below which a geodesic vertex counts as straight (angle error 0).
@@ -185,6 +186,11 @@ def minimize_aux(X, lay: Layout, aux=None, iterations: int = 50, tol: float = 1e
     ``(aux (K, A), per-vertex E_c (K,))``. Used by :func:`evaluate`, so that the
     reported E_c depends on positions only, and to initialise auxiliaries.
     """
+    with blas_threads():
+        return _minimize_aux(X, lay, aux, iterations, tol)
+
+
+def _minimize_aux(X, lay, aux, iterations, tol):
     if aux is None:
         aux = init_aux(X, lay)
     aux = aux.copy()

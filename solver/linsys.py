@@ -138,6 +138,345 @@ class SuperLUSystem(_Base):
         return lu.solve(rhs)
 
 
+# ---------------------------------------------------------------------------
+# Nested dissection + multifrontal Cholesky with dense fronts
+# ---------------------------------------------------------------------------
+
+def grid_nested_dissection(m: int, n: int, leaf: int = 64):
+    """Geometric nested dissection of the m x n vertex grid.
+
+    Regions are bisected across their longer side by separators two grid lines
+    wide (the stencil couples vertices up to two rows / columns apart, so a
+    single line would not separate). Regions of at most ``leaf`` vertices stay
+    whole. Returns ``(nodes, parent)``: the vertex sets of the supernodes in
+    postorder (children before parents) and each node's parent (-1 for roots).
+    Separator vertices run along the strip first, across it second, so the
+    part of a strip next to a sub-region is one contiguous run.
+    """
+    nodes, parent = [], []
+
+    def rec(r0, r1, c0, c1):
+        h, w = r1 - r0, c1 - c0
+        if h <= 0 or w <= 0:
+            return None
+        if h * w <= leaf or max(h, w) <= 2:
+            r, c = np.meshgrid(np.arange(r0, r1), np.arange(c0, c1), indexing="ij")
+            nodes.append((r * n + c).ravel())
+            parent.append(-1)
+            return len(nodes) - 1
+        if h >= w:
+            s = r0 + (h - 2) // 2
+            kids = (rec(r0, s, c0, c1), rec(s + 2, r1, c0, c1))
+            c, r = np.meshgrid(np.arange(c0, c1), np.arange(s, s + 2), indexing="ij")
+        else:
+            s = c0 + (w - 2) // 2
+            kids = (rec(r0, r1, c0, s), rec(r0, r1, s + 2, c1))
+            r, c = np.meshgrid(np.arange(r0, r1), np.arange(s, s + 2), indexing="ij")
+        nodes.append((r * n + c).ravel())
+        parent.append(-1)
+        me = len(nodes) - 1
+        for k in kids:
+            if k is not None:
+                parent[k] = me
+        return me
+
+    rec(0, m, 0, n)
+    return nodes, np.array(parent, dtype=np.int64)
+
+
+def _runs(r: np.ndarray):
+    """Maximal runs of consecutive values in the increasing int array r:
+    (source start, destination start, length) triples."""
+    if r.size == 0:
+        return []
+    cut = np.flatnonzero(np.diff(r) != 1) + 1
+    s = np.concatenate([[0], cut])
+    e = np.concatenate([cut, [r.size]])
+    return [(int(a), int(r[a]), int(b - a)) for a, b in zip(s, e)]
+
+
+class _VertexPattern:
+    """Symmetric vertex-level pattern in a vertex ordering, lower blocks kept
+    (block (pu, pv) with pu >= pv in positions), sorted column-major."""
+
+    def __init__(self, N, pairs, pos):
+        a, b = (np.asarray(x, np.int64).ravel() for x in pairs)
+        pa, pb = pos[a], pos[b]
+        hi = np.concatenate([np.maximum(pa, pb), np.arange(N)])
+        lo = np.concatenate([np.minimum(pa, pb), np.arange(N)])
+        self.key = np.unique(lo * N + hi)  # column-major: key = pv * N + pu
+        self.pv, self.pu = np.divmod(self.key, N)
+        self.N = N
+
+    def lookup(self, pu, pv):
+        """Block id of (pu, pv) (positions, pu >= pv), -1 if absent."""
+        key = pv * self.N + pu
+        i = np.searchsorted(self.key, key)
+        i = np.minimum(i, self.key.size - 1)
+        return np.where(self.key[i] == key, i, -1)
+
+
+class _BlockStorage(_Base):
+    """Compact storage: 9 consecutive slots per lower block (pu >= pv) of the
+    vertex pattern in the ordering ``pos`` (vertex -> position); in diagonal
+    blocks only the lower entries are used."""
+
+    def _init_storage(self, m, n, pairs, pos):
+        self.N = m * n
+        self.ndof = 3 * self.N
+        self.pos = np.asarray(pos, np.int64)
+        self.pat = _VertexPattern(self.N, pairs, self.pos)
+        self.size = 9 * self.pat.key.size
+        inv = np.empty(self.N, np.int64)
+        inv[self.pos] = np.arange(self.N)
+        self.pdof = (3 * inv[:, None] + np.arange(3)).ravel()  # position dof -> dof
+
+    def _index(self, pu, pv, k, l):
+        lower = pu >= pv
+        blk = self.pat.lookup(np.where(lower, pu, pv), np.where(lower, pv, pu))
+        ok = lower & (blk >= 0) & ((pu != pv) | (k >= l))
+        return np.where(ok, 9 * blk + 3 * k + l, self.size)
+
+    def block_index(self, U, V):
+        pu = self.pos[np.asarray(U)]
+        pv = self.pos[np.asarray(V)]
+        blk = np.where(pu >= pv, self.pat.lookup(np.maximum(pu, pv), np.minimum(pu, pv)), -1)
+        k = np.arange(3)
+        kl = 3 * k[:, None] + k[None, :]
+        idx = 9 * blk[..., None, None] + kl
+        diag_up = (pu == pv)[..., None, None] & (k[:, None] < k[None, :])
+        return np.where((blk[..., None, None] < 0) | diag_up, self.size, idx)
+
+    def entry_index(self, I, J):
+        vi, ki = np.divmod(np.asarray(I, np.int64), 3)
+        vj, kj = np.divmod(np.asarray(J, np.int64), 3)
+        return self._index(self.pos[vi], self.pos[vj], ki, kj)
+
+
+class MultifrontalSystem(_BlockStorage):
+    """Supernodal multifrontal Cholesky with dense fronts, nested-dissection
+    ordering of the grid (:func:`grid_nested_dissection`).
+
+    All structure (supernodes, their row structures, where every stored entry
+    lands in its front, the extend-add runs of every child into its parent)
+    is computed once here; :meth:`solve` only gathers values into the fronts
+    and runs LAPACK ``potrf`` / BLAS ``trsm`` / ``syrk`` per front, then two
+    triangular sweeps.
+    """
+
+    def __init__(self, m: int, n: int, pairs, leaf: int | None = None):
+        if leaf is None:
+            leaf = 48
+        nodes, parent = grid_nested_dissection(m, n, leaf)
+        N = m * n
+        order = np.concatenate(nodes)
+        pos = np.empty(N, np.int64)
+        pos[order] = np.arange(N)
+        self._init_storage(m, n, pairs, pos)
+        pat = self.pat
+        nn = len(nodes)
+        sizes = np.array([len(v) for v in nodes], np.int64)
+        end = np.cumsum(sizes)
+        start = end - sizes
+        self.nnode = nn
+        self.parent = parent
+        # vertex-level adjacency in position space (both directions), CSR
+        A = sp.csr_matrix((np.ones(pat.key.size), (pat.pv, pat.pu)), shape=(N, N))
+        A = (A + A.T).tocsr()
+        A.sort_indices()
+        children = [[] for _ in range(nn)]
+        for c in range(nn):
+            if parent[c] >= 0:
+                children[parent[c]].append(c)
+        struct = [None] * nn
+        for s in range(nn):
+            st, en = start[s], end[s]
+            nb = A.indices[A.indptr[st]:A.indptr[en]]
+            parts = [nb[nb >= en]] + [struct[c][struct[c] >= en] for c in children[s]]
+            struct[s] = np.unique(np.concatenate(parts)).astype(np.int64)
+        # dof-level front layout: pivots 3*(pos - st) + k, then boundary
+        self.k = 3 * sizes
+        self.b = np.array([3 * len(x) for x in struct], np.int64)
+        self.p0 = 3 * start
+        self.bnd = [(3 * x[:, None] + np.arange(3)).ravel() for x in struct]
+        # gather maps: stored block entries into F11 (pivot x pivot) and F21
+        blk_lo = np.searchsorted(pat.pv, start)
+        blk_hi = np.searchsorted(pat.pv, end)
+        kk, ll = np.meshgrid(np.arange(3), np.arange(3), indexing="ij")
+        kk, ll = kk.ravel(), ll.ravel()
+        src_all, self.g11, self.g21, self.goff = [], [], [], [0]
+        for s in range(nn):
+            st, en = start[s], end[s]
+            K, B = self.k[s], self.b[s]
+            bid = np.arange(blk_lo[s], blk_hi[s])
+            pu, pv = pat.pu[bid], pat.pv[bid]
+            slot = 9 * bid[:, None] + 3 * kk + ll  # (nb, 9)
+            col = 3 * (pv - st)[:, None] + ll
+            inside = pu < en
+            # pivot block: lower entries only
+            i_in = 3 * (pu[inside] - st)[:, None] + kk
+            c_in = col[inside]
+            low = i_in >= c_in
+            s11 = slot[inside][low]
+            f11 = (i_in + K * c_in)[low]
+            j = np.searchsorted(struct[s], pu[~inside])
+            i_out = 3 * j[:, None] + kk
+            s21 = slot[~inside].ravel()
+            f21 = (i_out + B * col[~inside]).ravel()
+            src_all += [s11, s21]
+            self.g11.append(f11)
+            self.g21.append(f21)
+            self.goff.append(self.goff[-1] + s11.size + s21.size)
+        self.src = np.concatenate(src_all)
+        # extend-add runs of each child into its parent's F11 / F21 / F22
+        self.children = children
+        self.ea = [None] * nn
+        for c in range(nn):
+            p = parent[c]
+            if p < 0:
+                continue
+            sc = struct[c]
+            inp = sc < end[p]
+            rel = np.where(inp, sc - start[p], 0)
+            rel[~inp] = np.searchsorted(struct[p], sc[~inp])
+            q = 3 * int(inp.sum())  # child boundary dofs landing in parent pivots
+            dof = (3 * rel[:, None] + np.arange(3)).ravel()
+            rp = _runs(dof[:q])
+            rb = _runs(dof[q:])
+            rb = [(a + q, d, L) for a, d, L in rb]
+            self.ea[c] = (q, dof[:q], dof[q:], rp, rb)
+        self.L = None
+
+    # ------------------------------------------------------------ numerics
+    @staticmethod
+    def _extend_add(F11, F21, F22, U, ea):
+        q, ip, ib, rp, rb = ea
+        nrun = len(rp) + len(rb)
+        if nrun * nrun * 2e-6 < U.size * 4e-9:  # contiguous runs: slice adds
+            for i, (sa, da, La) in enumerate(rp):
+                for sb, db, Lb in rp[: i + 1]:
+                    F11[da:da + La, db:db + Lb] += U[sa:sa + La, sb:sb + Lb]
+            for sa, da, La in rb:
+                for sb, db, Lb in rp:
+                    F21[da:da + La, db:db + Lb] += U[sa:sa + La, sb:sb + Lb]
+            for i, (sa, da, La) in enumerate(rb):
+                for sb, db, Lb in rb[: i + 1]:
+                    F22[da:da + La, db:db + Lb] += U[sa:sa + La, sb:sb + Lb]
+        else:
+            if q:
+                F11[np.ix_(ip, ip)] += U[:q, :q]
+                if ib.size:
+                    F21[np.ix_(ib, ip)] += U[q:, :q]
+            if ib.size:
+                F22[np.ix_(ib, ib)] += U[q:, q:]
+
+    def factor(self, data):
+        potrf, trsm, syrk = _LAPACK()
+        vals = data[self.src]
+        L = [None] * self.nnode
+        upd = {}
+        for s in range(self.nnode):
+            K, B = int(self.k[s]), int(self.b[s])
+            o = self.goff[s]
+            n11 = self.g11[s].size
+            f11 = np.zeros(K * K)
+            f11[self.g11[s]] = vals[o:o + n11]
+            F11 = f11.reshape(K, K, order="F")
+            f21 = np.zeros(B * K)
+            f21[self.g21[s]] = vals[o + n11:self.goff[s + 1]]
+            F21 = f21.reshape(B, K, order="F")
+            F22 = np.zeros((B, B), order="F") if B else None
+            for c in self.children[s]:
+                self._extend_add(F11, F21, F22, upd.pop(c), self.ea[c])
+            L11, info = potrf(F11, lower=1, overwrite_a=1, clean=0)
+            if info != 0:
+                raise np.linalg.LinAlgError(
+                    "matrix is not positive definite" if info > 0 else f"dpotrf info {info}")
+            if B:
+                L21 = trsm(1.0, L11, F21, side=1, lower=1, trans_a=1, overwrite_b=1)
+                upd[s] = syrk(-1.0, L21, beta=1.0, c=F22, trans=0, lower=1, overwrite_c=1)
+            else:
+                L21 = None
+            L[s] = (L11, L21)
+        self.L = L
+        return L
+
+    def solve_factored(self, rhs):
+        trsv = sla.get_blas_funcs("trsv", dtype=np.float64)
+        y = np.asarray(rhs, float)[self.pdof]
+        L = self.L
+        for s in range(self.nnode):
+            a, e = self.p0[s], self.p0[s] + self.k[s]
+            L11, L21 = L[s]
+            ys = trsv(L11, y[a:e], lower=1)
+            y[a:e] = ys
+            if L21 is not None:
+                y[self.bnd[s]] -= L21 @ ys
+        for s in range(self.nnode - 1, -1, -1):
+            a, e = self.p0[s], self.p0[s] + self.k[s]
+            L11, L21 = L[s]
+            xs = y[a:e]
+            if L21 is not None:
+                xs = xs - L21.T @ y[self.bnd[s]]
+            y[a:e] = trsv(L11, xs, lower=1, trans=1)
+        x = np.empty_like(y)
+        x[self.pdof] = y
+        return x
+
+    def solve(self, data, rhs):
+        self.factor(data)
+        return self.solve_factored(rhs)
+
+
+_LAPACK_CACHE = []
+
+
+def _LAPACK():
+    if not _LAPACK_CACHE:
+        from scipy.linalg import blas, lapack
+        _LAPACK_CACHE.append((lapack.dpotrf, blas.dtrsm, blas.dsyrk))
+    return _LAPACK_CACHE[0]
+
+
+class NDSuperLUSystem(_BlockStorage):
+    """SuperLU (no pivoting, natural order) on the matrix permuted by the
+    grid nested-dissection ordering; same compact storage as
+    :class:`MultifrontalSystem`. Kept for comparison."""
+
+    def __init__(self, m: int, n: int, pairs, leaf: int = 48):
+        nodes, _ = grid_nested_dissection(m, n, leaf)
+        N = m * n
+        order = np.concatenate(nodes)
+        pos = np.empty(N, np.int64)
+        pos[order] = np.arange(N)
+        self._init_storage(m, n, pairs, pos)
+        pat = self.pat
+        k = np.arange(3)
+        I = (3 * pat.pu[:, None, None] + k[:, None] + 0 * k).reshape(-1)
+        J = (3 * pat.pv[:, None, None] + 0 * k[:, None] + k).reshape(-1)
+        slot = np.arange(self.size)
+        keep = ~((pat.pu == pat.pv)[:, None, None] & (k[:, None] < k[None, :])).reshape(-1)
+        I, J, slot = I[keep], J[keep], slot[keep]
+        # full symmetric CSC: lower entries and their mirrors
+        I2 = np.concatenate([I, J[I != J]])
+        J2 = np.concatenate([J, I[I != J]])
+        s2 = np.concatenate([slot, slot[I != J]])
+        o = np.lexsort((I2, J2))
+        self.rows, self.src = I2[o], s2[o]
+        self.indptr = np.searchsorted(J2[o], np.arange(self.ndof + 1))
+
+    def solve(self, data, rhs):
+        A = sp.csc_matrix((data[self.src], self.rows, self.indptr), shape=(self.ndof, self.ndof))
+        lu = spla.splu(A, permc_spec="NATURAL", diag_pivot_thresh=0.0,
+                       options=dict(SymmetricMode=True))
+        if np.any(lu.U.diagonal() <= 0):
+            raise np.linalg.LinAlgError("matrix is not positive definite")
+        y = lu.solve(np.asarray(rhs, float)[self.pdof])
+        x = np.empty_like(y)
+        x[self.pdof] = y
+        return x
+
+
 def make_system(m: int, n: int, pairs, backend: str = "auto"):
     """Pick the back end: banded while its storage stays small (about
     min(m, n) <= 60), SuperLU beyond."""
@@ -147,4 +486,8 @@ def make_system(m: int, n: int, pairs, backend: str = "auto"):
         return BandedSystem(m, n, pairs)
     if backend == "superlu":
         return SuperLUSystem(m, n, pairs)
+    if backend == "multifrontal":
+        return MultifrontalSystem(m, n, pairs)
+    if backend == "ndsuperlu":
+        return NDSuperLUSystem(m, n, pairs)
     raise ValueError(f"unknown linear solver back end {backend!r}")

@@ -36,6 +36,7 @@ import scipy.sparse as sp
 
 from . import energy as EN
 from . import linsys
+from ._blas import blas_threads
 from . import web as W
 
 #: Mean edge length of the paper's first curve (curve5: length 2.0585, 35 edges),
@@ -358,9 +359,10 @@ class Solver:
     def step(self) -> dict:
         """One iteration of the chosen rule; returns its history record."""
         self.nit += 1
-        if self.rule == "gn":
-            return self._step_gn()
-        return self._step_lm()
+        with blas_threads():
+            if self.rule == "gn":
+                return self._step_gn()
+            return self._step_lm()
 
     def _keep_best(self, E):
         if np.isfinite(E["total"]) and E["total"] < self.best[0]:

@@ -23,6 +23,12 @@ from .errors import InputError
 
 #: Iterations per optimization round during growth (notes: about 20 per row).
 GROW_ITERATIONS = 20
+#: A growth round stops once an iteration changes the total energy by less
+#: than this fraction (after GROW_MIN_ITERATIONS): on curve5 at 42 rows, 3e-3
+#: halves the iterations of a fixed 20 per row for E_fair 5.6e-5 instead of
+#: 3.2e-5 and E_c 2.6e-8 instead of 1.3e-8 (GGG).
+GROW_RTOL = 3e-3
+GROW_MIN_ITERATIONS = 5
 
 
 @dataclass
@@ -187,8 +193,14 @@ class WebSession:
             yield ("row", self.shape[0])
             last = k == rows - 1
             if st.iterations > 0 and ((k + 1) % max(st.optimize_every, 1) == 0 or last):
-                for rec in self.optimize_steps(st.iterations, rule=rule,
-                                               tolerance=st.tolerance * 0.1):
+                # Growth rounds do not stop on E_c: a web whose E_c is already
+                # small may still be far from fair, and fairness is what keeps
+                # the next rows stable (stopping on E_c gave 5x worse fairness
+                # and a larger web on curve5). They stop when the total energy
+                # settles (GROW_RTOL) or at the iteration cap.
+                rtol = GROW_RTOL if st.tolerance > 0 else 0.0
+                for rec in self.optimize_steps(st.iterations, rule=rule, tolerance=0.0,
+                                               rtol=rtol, min_iterations=GROW_MIN_ITERATIONS):
                     yield ("iteration", rec)
 
     def grow(self, rows: int):

@@ -45,6 +45,10 @@ PLATFORMS = {
 }
 DEFAULT_PLATFORMS = ("linux-x64",)
 
+#: Pure-Python wheels bundled for every platform (name, version).
+#: threadpoolctl keeps BLAS single-threaded while the solver runs (solver/_blas.py).
+PURE = (("threadpoolctl", "3.6.0"),)
+
 # The `wheels = [ ... ]` assignment at the start of a line, over any number of lines.
 WHEELS_RE = re.compile(r"^wheels[ \t]*=[ \t]*\[[^\]]*\][ \t]*\n?", re.MULTILINE)
 
@@ -153,6 +157,18 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"fetch_wheels: have {name}")
             else:
                 download(py, platform)
+
+    for name, version in PURE:
+        have = os.path.isdir(WHEEL_DIR) and any(
+            f.startswith(f"{name}-{version}-") and f.endswith("-none-any.whl") for f in os.listdir(WHEEL_DIR))
+        if have:
+            print(f"fetch_wheels: have {name} {version}")
+            continue
+        cmd = [sys.executable, "-m", "pip", "download", f"{name}=={version}", "--no-deps",
+               "--only-binary=:all:", "--dest", WHEEL_DIR, "--disable-pip-version-check",
+               "--progress-bar", "off", "--quiet"]
+        print("fetch_wheels:", " ".join(cmd[1:]), flush=True)
+        subprocess.run(cmd, check=True)
 
     if not args.no_manifest:
         entries = manifest_wheels()

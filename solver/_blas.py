@@ -1,0 +1,34 @@
+"""Keep BLAS/LAPACK single-threaded while the solver runs.
+
+Our dense kernels are small (batched 12x12 and 21x21 blocks, a banded
+Cholesky of bandwidth ~200): a second BLAS thread gains little on an idle
+machine, and on a busy one (Blender's UI, other processes, a 2-core CI box)
+OpenBLAS's spinning threads make the same call 10-100x slower (measured:
+a 42x36 banded factorization took 0.5 ms single-threaded and 140-500 ms with
+two threads on a loaded machine). ``threadpoolctl`` (bundled with the
+extension as a pure-Python wheel) sets the limit for the duration of a
+``with blas_threads():`` block only, so other code keeps its settings.
+Set ``GRIDSHELL_BLAS_THREADS`` to change the limit (0: leave BLAS alone).
+"""
+from __future__ import annotations
+
+import contextlib
+import os
+
+try:  # optional: without it BLAS keeps its own thread count
+    from threadpoolctl import ThreadpoolController
+except ImportError:  # pragma: no cover - depends on the environment
+    ThreadpoolController = None
+
+_controller = None
+
+
+def blas_threads():
+    """Context manager limiting BLAS to ``GRIDSHELL_BLAS_THREADS`` (default 1) threads."""
+    global _controller
+    limit = int(os.environ.get("GRIDSHELL_BLAS_THREADS", "1") or 0)
+    if ThreadpoolController is None or limit <= 0:
+        return contextlib.nullcontext()
+    if _controller is None:
+        _controller = ThreadpoolController()
+    return _controller.limit(limits=limit, user_api="blas")
