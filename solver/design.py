@@ -229,7 +229,7 @@ def build_session(d: dict, log=None):
     st = Settings(kind=kind, iterations=d["iterations"], tolerance=d["tolerance"],
                   optimize_every=d["optimize-every"], sweeps=d["sweeps"],
                   propagation=d["propagation"], optimizer=d["optimizer"],
-                  weights=weights, given=given)
+                  weights=weights, given=given, energy=d["energy"])
     guide = OPT.Guide(guide_pts, column) if guide_pts is not None else None
     s = WebSession(P, st, ids, P.reshape(-1, 3)[ids], guide)
     info["approximate"] = appro
@@ -263,9 +263,6 @@ def run(design: dict, log=None):
     """Run a design end to end. Returns (session, report). Writes nothing."""
     t0 = time.perf_counter()
     d = normalize(design)
-    if d["energy"] == "angle":
-        raise InputError("--energy angle (Sauer's E_angle baseline) is not available yet: "
-                         "use --energy osculating")
     s, info = build_session(d, log)
     m0 = s.shape[0]
     if d["rows"] < m0:

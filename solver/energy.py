@@ -161,6 +161,44 @@ def residuals(X, aux, lay: Layout, jac: bool = True):
     return r
 
 
+def angle_residuals(X, lay: Layout, jac: bool = True):
+    """Sauer's angle energy E_angle (paper Eq. 23), the GGG baseline of Fig. 12a.
+
+    At each interior vertex the opposite angles of the six edges must be
+    equal; with e+ / e- the unit edges cast from / to the vertex along each
+    family the three residuals are the cosine differences
+    ``e+_V.e+_W - e-_V.e-_W``, ``e+_U.e+_W - e-_U.e-_W``, ``e+_U.e-_V - e-_U.e+_V``.
+    No auxiliary variables. Returns r (K, 3) and, if ``jac``, Jp (K, 3, 7, 3).
+    """
+    E = edge_units(X, lay)
+    terms = (((("V", +1), ("W", +1)), (("V", -1), ("W", -1))),
+             ((("U", +1), ("W", +1)), (("U", -1), ("W", -1))),
+             ((("U", +1), ("V", -1)), (("U", -1), ("V", +1))))
+    K = lay.K
+    r = np.empty((K, 3))
+    Jp = np.zeros((K, 3, 7, 3)) if jac else None
+
+    def add(row, ka, kb, sign):
+        (ua, la), (ub, lb) = E[ka], E[kb]
+        r[:, row] += sign * np.einsum("kj,kj->k", ua, ub)
+        if jac:
+            for (u, l, key), other in (((ua, la, ka), ub), ((ub, lb, kb), ua)):
+                g = sign * _dproj(other, u, l)
+                f, side = key
+                slot = SLOT[key]
+                # e+ = unit(p_next - p_i), e- = unit(p_i - p_prev)
+                Jp[:, row, slot] += g if side > 0 else -g
+                Jp[:, row, 0] += -g if side > 0 else g
+
+    for row, (plus, minus) in enumerate(terms):
+        r[:, row] = 0.0
+        add(row, *plus, +1.0)
+        add(row, *minus, -1.0)
+    if jac:
+        return r, Jp
+    return r
+
+
 def init_aux(X, lay: Layout) -> np.ndarray:
     """Auxiliaries from the geometry: n = unit(c_V x c_U); each b_F the unit
     vector most nearly orthogonal to e-, e+ and n (smallest eigenvector of

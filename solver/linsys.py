@@ -345,23 +345,43 @@ class MultifrontalSystem(_BlockStorage):
             rb = _runs(dof[q:])
             rb = [(a + q, d, L) for a, d, L in rb]
             self.ea[c] = (q, dof[:q], dof[q:], rp, rb)
+        # persistent factor storage: F11 (K x K) then F21 (B x K) of every
+        # node, Fortran order; the stored entries land at fixed places
+        sz = self.k * self.k + self.b * self.k
+        self.off = np.concatenate([[0], np.cumsum(sz)])
+        self.gpos = np.concatenate(
+            [np.concatenate([self.off[s] + self.g11[s],
+                             self.off[s] + self.k[s] * self.k[s] + self.g21[s]])
+             for s in range(nn)])
+        del self.g11, self.g21, self.goff
+        self._buf = None   # allocated at the first factorization
+        self._pool = []    # reusable update-matrix buffers
         self.L = None
 
     # ------------------------------------------------------------ numerics
     @staticmethod
-    def _extend_add(F11, F21, F22, U, ea):
+    def _add_lower(F, U, rows, cols, diag):
+        """F[d_i, d_j] += U[s_i, s_j] over run pairs (lower part only)."""
+        for i, (sa, da, La) in enumerate(rows):
+            for sb, db, Lb in (rows[: i] if diag else cols):
+                F[da:da + La, db:db + Lb] += U[sa:sa + La, sb:sb + Lb]
+            if diag:  # the diagonal run block: whole, or its lower trapezoids
+                w = La if La < 384 else La // 4 if La < 1024 else La // 8
+                for j in range(0, La, w):
+                    e = min(j + w, La)
+                    F[da + j:da + La, da + j:da + e] += U[sa + j:sa + La, sa + j:sa + e]
+
+    def _extend_add(self, F11, F21, F22, U, ea):
         q, ip, ib, rp, rb = ea
         nrun = len(rp) + len(rb)
-        if nrun * nrun * 2e-6 < U.size * 4e-9:  # contiguous runs: slice adds
-            for i, (sa, da, La) in enumerate(rp):
-                for sb, db, Lb in rp[: i + 1]:
-                    F11[da:da + La, db:db + Lb] += U[sa:sa + La, sb:sb + Lb]
-            for sa, da, La in rb:
-                for sb, db, Lb in rp:
-                    F21[da:da + La, db:db + Lb] += U[sa:sa + La, sb:sb + Lb]
-            for i, (sa, da, La) in enumerate(rb):
-                for sb, db, Lb in rb[: i + 1]:
-                    F22[da:da + La, db:db + Lb] += U[sa:sa + La, sb:sb + Lb]
+        if nrun * nrun * RUNCOST < U.size:  # few contiguous runs: slice adds
+            add = self._add_lower
+            if rp:
+                add(F11, U, rp, rp, True)
+            if rb:
+                if rp:
+                    add(F21, U, rb, rp, False)
+                add(F22, U, rb, rb, True)
         else:
             if q:
                 F11[np.ix_(ip, ip)] += U[:q, :q]
@@ -370,31 +390,50 @@ class MultifrontalSystem(_BlockStorage):
             if ib.size:
                 F22[np.ix_(ib, ib)] += U[q:, q:]
 
+    def _take(self, n):
+        pool = self._pool
+        best = -1
+        for i, a in enumerate(pool):
+            if a.size >= n and (best < 0 or a.size < pool[best].size):
+                best = i
+        return pool.pop(best) if best >= 0 else np.empty(n)
+
     def factor(self, data):
+        """Numerical factorization of the stored matrix ``data`` (length >= size)."""
         potrf, trsm, syrk = _LAPACK()
-        vals = data[self.src]
+        if self._buf is None:
+            self._buf = np.empty(int(self.off[-1]))
+        buf = self._buf
+        buf.fill(0.0)
+        buf[self.gpos] = data[self.src]
         L = [None] * self.nnode
         upd = {}
         for s in range(self.nnode):
             K, B = int(self.k[s]), int(self.b[s])
-            o = self.goff[s]
-            n11 = self.g11[s].size
-            f11 = np.zeros(K * K)
-            f11[self.g11[s]] = vals[o:o + n11]
-            F11 = f11.reshape(K, K, order="F")
-            f21 = np.zeros(B * K)
-            f21[self.g21[s]] = vals[o + n11:self.goff[s + 1]]
-            F21 = f21.reshape(B, K, order="F")
-            F22 = np.zeros((B, B), order="F") if B else None
+            o = int(self.off[s])
+            F11 = buf[o:o + K * K].reshape(K, K, order="F")
+            F21 = buf[o + K * K:o + K * K + B * K].reshape(B, K, order="F")
+            if B:
+                w22 = self._take(B * B)
+                F22 = w22[:B * B].reshape(B, B, order="F")
+                F22.fill(0.0)
             for c in self.children[s]:
-                self._extend_add(F11, F21, F22, upd.pop(c), self.ea[c])
+                wc, U = upd.pop(c)
+                self._extend_add(F11, F21, F22 if B else None, U, self.ea[c])
+                self._pool.append(wc)
             L11, info = potrf(F11, lower=1, overwrite_a=1, clean=0)
             if info != 0:
+                for wc, _ in upd.values():
+                    self._pool.append(wc)
+                if B:
+                    self._pool.append(w22)
+                self.L = None
                 raise np.linalg.LinAlgError(
                     "matrix is not positive definite" if info > 0 else f"dpotrf info {info}")
             if B:
                 L21 = trsm(1.0, L11, F21, side=1, lower=1, trans_a=1, overwrite_b=1)
-                upd[s] = syrk(-1.0, L21, beta=1.0, c=F22, trans=0, lower=1, overwrite_c=1)
+                U = syrk(-1.0, L21, beta=1.0, c=F22, trans=0, lower=1, overwrite_c=1)
+                upd[s] = (w22, U)
             else:
                 L21 = None
             L[s] = (L11, L21)
@@ -429,6 +468,7 @@ class MultifrontalSystem(_BlockStorage):
 
 
 _LAPACK_CACHE = []
+RUNCOST = 100.0
 
 
 def _LAPACK():

@@ -130,7 +130,8 @@ class Solver:
 
     def __init__(self, problem: Problem, P0, aux=None, rule: str = "gn",
                  backend: str = "auto", max_step: float = 0.5 / PAPER_EDGE,
-                 step_scale: float = 0.75, mu_pos: float | None = None):
+                 step_scale: float = 0.75, mu_pos: float | None = None,
+                 energy: str = "osculating"):
         pb = self.problem = problem
         P0 = np.asarray(P0, float)
         if P0.shape != (pb.m, pb.n, 3):
@@ -139,10 +140,17 @@ class Solver:
             raise ValueError(f"rule must be 'gn' or 'lm', not {rule!r}")
         self.rule = rule
         self.lay = EN.layout(pb.kind, pb.m, pb.n)
+        if energy not in ("osculating", "angle"):
+            raise ValueError(f"energy must be 'osculating' or 'angle', not {energy!r}")
+        if energy == "angle" and pb.kind != "GGG":
+            raise ValueError("the angle energy (Eq. 23) is defined for GGG webs only")
+        self.energy = energy
         self.origin = P0.reshape(-1, 3).mean(axis=0)
         self.L = float(pb.L)
         self.X = self._to_internal(P0.reshape(-1, 3))
-        if aux is None:
+        if energy == "angle":
+            aux = np.zeros((self.lay.K, 0))
+        elif aux is None:
             aux, _ = EN.minimize_aux(self.X, self.lay)
         self.aux = np.array(aux, float)
         s2 = PAPER_EDGE ** 2
@@ -278,9 +286,18 @@ class Solver:
         J[beyond] = 0.0
         return res, J
 
+    def _residuals(self, X, aux, jac=True):
+        """Web-energy residuals (K, R) and Jacobians Jp (K, R, 7, 3), Ja (K, R, A)."""
+        if self.energy == "angle":
+            if not jac:
+                return EN.angle_residuals(X, self.lay, False)
+            r, Jp = EN.angle_residuals(X, self.lay)
+            return r, Jp, np.zeros(r.shape + (0,))
+        return EN.residuals(X, aux, self.lay, jac)
+
     def _energy(self, X, aux):
-        """Energy parts at (X, aux): E_c, weighted E_fair etc., total."""
-        r = EN.residuals(X, aux, self.lay, jac=False)
+        """Energy parts at (X, aux): E_c (or E_angle), weighted E_fair etc., total."""
+        r = self._residuals(X, aux, jac=False)
         Ec = float(np.einsum("kr,kr->", r, r))
         rl = (self.A_lin @ X - self.Y_lin) * self.sw_lin[:, None]
         El = float(np.einsum("kj,kj->", rl, rl))
@@ -300,19 +317,22 @@ class Solver:
         back-substitution factors da = -Zg - Zp dp_loc.
         """
         lay = self.lay
-        K, A = lay.K, lay.n_aux
-        r, Jp, Ja = EN.residuals(self.X, self.aux, lay)
-        Jp = Jp.reshape(K, lay.n_res, 21)
+        r, Jp, Ja = self._residuals(self.X, self.aux)
+        K, R, A = Ja.shape
+        Jp = Jp.reshape(K, R, 21)
         JpT = np.ascontiguousarray(Jp.transpose(0, 2, 1))  # contiguous: batched matmul is 10x faster
         Hpp = JpT @ Jp  # (K, 21, 21)
         Hpa = JpT @ Ja  # (K, 21, A)
         Haa = Ja.transpose(0, 2, 1) @ Ja + mu_a * np.eye(A)
         gp = np.einsum("kri,kr->ki", Jp, r)
         ga = np.einsum("kra,kr->ka", Ja, r)
-        Hinv = EN.spd_inverse(Haa)  # (K, A, A)
-        Zp = Hinv @ np.ascontiguousarray(Hpa.transpose(0, 2, 1))  # (K, A, 21)
-        Zg = np.einsum("kab,kb->ka", Hinv, ga)
-        M = Hpp - Hpa @ Zp
+        if A:
+            Hinv = EN.spd_inverse(Haa)  # (K, A, A)
+            Zp = Hinv @ np.ascontiguousarray(Hpa.transpose(0, 2, 1))  # (K, A, 21)
+            Zg = np.einsum("kab,kb->ka", Hinv, ga)
+            M = Hpp - Hpa @ Zp
+        else:  # no auxiliaries (E_angle): nothing to eliminate
+            Zp, Zg, M = np.zeros((K, 0, 21)), np.zeros((K, 0)), Hpp
         size = self.sys.size
         data = np.bincount(self.idx_local.ravel(), weights=M.reshape(K, -1).ravel(),
                            minlength=size + 1)

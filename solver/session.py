@@ -46,6 +46,8 @@ class Settings:
     #: weights the user gave explicitly (these are never lowered automatically)
     given: tuple = ()
     ggg_normal: str = "chord"
+    #: "osculating" (paper Eq. 6, the default) or "angle" (Sauer's Eq. 23 baseline)
+    energy: str = "osculating"
 
 
 class WebSession:
@@ -125,7 +127,10 @@ class WebSession:
             rule = "lm"
         tol = self.settings.tolerance if tolerance is None else tolerance
         t0 = time.perf_counter()
-        solver = OPT.Solver(self.problem(weights), self.P, self._aux_for_size(), rule=rule)
+        energy = self.settings.energy
+        solver = OPT.Solver(self.problem(weights), self.P,
+                            self._aux_for_size() if energy == "osculating" else None,
+                            rule=rule, energy=energy)
         prev = solver._E["total"]
         it0 = self.iterations
         try:
@@ -163,6 +168,10 @@ class WebSession:
             self.seconds["optimization"] += time.perf_counter() - t0
 
     def _take(self, solver, best=False):
+        if solver.energy != "osculating":  # no E_c auxiliaries to keep
+            self.P = solver.web if best else solver._to_input(solver.X).reshape(self.P.shape)
+            self.aux = None
+            return
         if best:
             self.P = solver.web
             self.aux = solver.best_aux.copy()
