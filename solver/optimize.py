@@ -145,6 +145,13 @@ class Solver:
         if energy == "angle" and pb.kind != "GGG":
             raise ValueError("the angle energy (Eq. 23) is defined for GGG webs only")
         self.energy = energy
+        #: LM: per-vertex auxiliary iterations after each trial step (variable
+        #: projection: the auxiliaries then sit at their optimum for the new
+        #: positions, which makes the gain ratio, and so the damping, honest)
+        self.reproject = 2
+        #: Marquardt scaling (damping mu * diag(H) instead of mu * I); measured
+        #: no better on the paper's webs, kept off
+        self.marquardt = False
         self.origin = P0.reshape(-1, 3).mean(axis=0)
         self.L = float(pb.L)
         self.X = self._to_internal(P0.reshape(-1, 3))
@@ -323,7 +330,12 @@ class Solver:
         JpT = np.ascontiguousarray(Jp.transpose(0, 2, 1))  # contiguous: batched matmul is 10x faster
         Hpp = JpT @ Jp  # (K, 21, 21)
         Hpa = JpT @ Ja  # (K, 21, A)
-        Haa = Ja.transpose(0, 2, 1) @ Ja + mu_a * np.eye(A)
+        Haa = Ja.transpose(0, 2, 1) @ Ja
+        if self.marquardt:
+            d = np.diagonal(Haa, axis1=1, axis2=2)
+            Haa = Haa + (mu_a * np.maximum(d, 1e-12))[:, :, None] * np.eye(A)
+        else:
+            Haa = Haa + mu_a * np.eye(A)
         gp = np.einsum("kri,kr->ki", Jp, r)
         ga = np.einsum("kra,kr->ka", Ja, r)
         if A:
@@ -337,7 +349,10 @@ class Solver:
         data = np.bincount(self.idx_local.ravel(), weights=M.reshape(K, -1).ravel(),
                            minlength=size + 1)
         data += self.data_lin
-        data[self.idx_diag] += mu_p
+        if self.marquardt:
+            data[self.idx_diag] += mu_p * np.maximum(data[self.idx_diag], 1e-12)
+        else:
+            data[self.idx_diag] += mu_p
         rhs_loc = -gp + np.einsum("kia,ka->ki", Hpa, Zg)
         rhs = np.bincount(self.dof_local.ravel(), weights=rhs_loc.ravel(),
                           minlength=3 * self.problem.m * self.problem.n)
@@ -420,8 +435,13 @@ class Solver:
         E0 = self._E
         if self.mu is None:
             # Madsen-Nielsen start: tau * max diagonal of the normal matrix
-            data, *_ = self._assemble(0.0, 0.0)
-            self.mu = 1e-6 * max(float(data[self.idx_diag].max()), 1e-12)
+            # (aux damped as in growth so that degenerate vertices stay invertible)
+            try:
+                data, *_ = self._assemble(0.0, self.mu_aux)
+                dmax = float(data[self.idx_diag].max())
+            except np.linalg.LinAlgError:
+                dmax = 1.0
+            self.mu = 1e-6 * max(dmax if np.isfinite(dmax) else 1.0, 1e-12)
         for _ in range(30):
             try:
                 dp, da, gp, ga = self._solve_step(self.mu, self.mu)
@@ -431,6 +451,9 @@ class Solver:
                 continue
             Xn, An = self.X + dp, self.aux + da
             En = self._energy(Xn, An)
+            if self.reproject and self.energy == "osculating" and np.isfinite(En["total"]):
+                An, _ = EN.minimize_aux(Xn, self.lay, An, iterations=self.reproject)
+                En = self._energy(Xn, An)
             # gain ratio with F = E / 2: predicted decrease 1/2 h^T (mu h - g)
             h = np.concatenate([dp.ravel(), da.ravel()])
             g = np.concatenate([gp, ga.ravel()])
