@@ -165,7 +165,7 @@ release: venv-bpy42
 	  test -f "$$src" || { echo "ERROR: $$src was not built" >&2; exit 1; }; \
 	  mv -f "$$src" "$$dst"; \
 	  n=$$($(BPY42_PY) -c 'import sys, zipfile; print(sum(n.endswith(".whl") for n in zipfile.ZipFile(sys.argv[1]).namelist()))' "$$dst"); \
-	  test "$$n" = 2 || { echo "ERROR: $$dst holds $$n wheels, expected 2 (cp311, cp313)" >&2; exit 1; }; \
+	  test "$$n" = 3 || { echo "ERROR: $$dst holds $$n wheels, expected 3 (SciPy cp311 and cp313, threadpoolctl)" >&2; exit 1; }; \
 	  $(BPY42_PY) $(BLENDER_EXT) validate "$$dst"; \
 	  echo "release: $$dst ($$(du -h $$dst | cut -f1))"; \
 	done

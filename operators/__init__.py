@@ -2,15 +2,52 @@
 """Operators: thin glue between Blender data and ``solver`` (see README.md)."""
 import bpy
 
-#: Operator classes, registered in this order and unregistered in reverse.
-classes = ()
+from . import export_web, import_web, props
+from .build_web import GRIDSHELL_OT_build_web
+from .design_file import (GRIDSHELL_MT_presets, GRIDSHELL_OT_load_design, GRIDSHELL_OT_preset_add,
+                          GRIDSHELL_OT_save_design)
+from .export_web import GRIDSHELL_OT_export_web
+from .extract_slats import GRIDSHELL_OT_extract_slats
+from .import_web import GRIDSHELL_OT_import_web
+from .optimize import GRIDSHELL_OT_optimize
+from .propagate import GRIDSHELL_OT_propagate
+from .reset import GRIDSHELL_OT_reset
+from .resolve import GRIDSHELL_OT_resolve
+
+#: Operator (and menu) classes, registered in this order and unregistered in reverse.
+classes = (
+    GRIDSHELL_OT_build_web,
+    GRIDSHELL_OT_propagate,
+    GRIDSHELL_OT_optimize,
+    GRIDSHELL_OT_resolve,
+    GRIDSHELL_OT_reset,
+    GRIDSHELL_OT_extract_slats,
+    GRIDSHELL_OT_import_web,
+    GRIDSHELL_OT_export_web,
+    GRIDSHELL_OT_save_design,
+    GRIDSHELL_OT_load_design,
+    GRIDSHELL_OT_preset_add,
+    GRIDSHELL_MT_presets,
+)
+
+#: (menu, draw function) pairs: File > Import / Export.
+MENUS = (
+    ("TOPBAR_MT_file_import", import_web.menu_func),
+    ("TOPBAR_MT_file_export", export_web.menu_func),
+)
 
 
 def register() -> None:
+    props.register()
     for cls in classes:
         bpy.utils.register_class(cls)
+    for menu, func in MENUS:
+        getattr(bpy.types, menu).append(func)
 
 
 def unregister() -> None:
+    for menu, func in MENUS:
+        getattr(bpy.types, menu).remove(func)
     for cls in reversed(classes):
         bpy.utils.unregister_class(cls)
+    props.unregister()

@@ -2,11 +2,13 @@
 """Sidebar panels (see README.md)."""
 import bpy
 
-from .main import GRIDSHELL_PT_main
+from .main import GRIDSHELL_PT_first_strip, GRIDSHELL_PT_main, GRIDSHELL_PT_solver
+from .web import GRIDSHELL_PT_slats, GRIDSHELL_PT_web
 
 #: Panel classes, registered in this order (parents before children) and
 #: unregistered in reverse.
-classes = (GRIDSHELL_PT_main,)
+classes = (GRIDSHELL_PT_main, GRIDSHELL_PT_first_strip, GRIDSHELL_PT_solver,
+           GRIDSHELL_PT_web, GRIDSHELL_PT_slats)
 
 
 def register() -> None:

@@ -167,7 +167,7 @@ def build_session(d: dict, log=None):
                                reason="a guide curve must be free of inflections (paper §3.2)")
     if d["curve"] is not None:
         V0 = _read_curve(d["curve"], d["cols"], "V_0")
-        V1 = _read_curve(d["curve2"], None, "V_1") if d["curve2"] is not None else None
+        V1 = _read_curve(d["curve2"], d["cols"], "V_1") if d["curve2"] is not None else None
         column = None
         if guide_pts is not None:
             if d["guide-angle"] is not None or d["guide-rotation"] is not None:
@@ -198,7 +198,7 @@ def build_session(d: dict, log=None):
             path = "the input web"
         else:
             P, header = objio.read_web_obj(path, cols=d["cols"], kind=kind)
-        if d["strip"] and P.shape[0] != 2:
+        if d["strip"] is not None and P.shape[0] != 2:
             raise InputError(f"--strip expects a 2-row strip, {path} has {P.shape[0]} rows "
                              "(use --web for a web)")
         diag = d["diagonal"]

@@ -12,6 +12,8 @@ import bpy
 import numpy
 import pytest
 
+from gs_helpers import RecordingLayout
+
 EXT_ID = "gridshell_webs"
 MODULE = f"bl_ext.user_default.{EXT_ID}"
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -106,38 +108,27 @@ def test_panel_registered(addon):
         "VIEW_3D", "UI", "Gridshell", "Gridshell Webs")
 
 
-class RecordingLayout:
-    """Stands in for UILayout: records label() calls, returns itself for containers."""
-
-    def __init__(self, calls=None):
-        self.calls = [] if calls is None else calls
-        self.alert = False
-
-    def label(self, text="", icon="NONE", **_):
-        self.calls.append((text, icon))
-
-    def column(self, **_):
-        return RecordingLayout(self.calls)
-
-    row = box = column
-
-
 def draw_panel():
     layout = RecordingLayout()
     bpy.types.GRIDSHELL_PT_main.draw(types.SimpleNamespace(layout=layout), bpy.context)
-    return layout.calls
+    return layout
 
 
 def test_panel_draw_without_problem(addon):
-    assert ("Gridshell Webs", "NONE") in draw_panel()
+    layout = draw_panel()
+    assert "gridshell.build_web" in layout.ops()
+    assert not any(c[0] == "label" and c[2] == "ERROR" for c in layout.calls)
 
 
 def test_panel_draw_shows_scipy_problem(addon, monkeypatch):
     monkeypatch.setattr(addon, "SCIPY_PROBLEM", "SciPy 9.9 from elsewhere does not work " * 3)
-    calls = draw_panel()
-    assert calls[0][1] == "ERROR"
-    assert "SciPy 9.9" in " ".join(text for text, _ in calls)
-    assert ("Gridshell Webs", "NONE") not in calls
+    layout = draw_panel()
+    assert layout.calls[0][0] == "label" and layout.calls[0][2] == "ERROR"
+    assert "SciPy 9.9" in " ".join(layout.texts())
+    assert not layout.ops()  # only the message, no tools
+    # the sub-panels hide themselves
+    for name in ("GRIDSHELL_PT_first_strip", "GRIDSHELL_PT_solver", "GRIDSHELL_PT_web"):
+        assert not getattr(bpy.types, name).poll(bpy.context)
 
 
 # --- the package ------------------------------------------------------------
@@ -158,8 +149,12 @@ def test_zip_contents(built_zip):
                      "panels/main.py", "solver/web.py"):
         assert required in names, required
     wheels = sorted(n for n in names if n.endswith(".whl"))
-    assert [w.split("-")[2] for w in wheels] == ["cp311", "cp313"], wheels
-    assert all(w.startswith("wheels/scipy-1.15.3-") and "x86_64" in w for w in wheels), wheels
+    scipy = [w for w in wheels if w.startswith("wheels/scipy-")]
+    assert [w.split("-")[2] for w in scipy] == ["cp311", "cp313"], wheels
+    assert all(w.startswith("wheels/scipy-1.15.3-") and "x86_64" in w for w in scipy), wheels
+    # anything else bundled must be a pure-Python wheel (and never NumPy)
+    others = [w for w in wheels if w not in scipy]
+    assert all(w.endswith("-py3-none-any.whl") and "numpy" not in w for w in others), wheels
     forbidden = (".venv", ".git", ".ci", "tests/", "tools/", "dist/", "Makefile", "__pycache__", "numpy-")
     bad = [n for n in names if any(n.startswith(f) or f"/{f}" in n for f in forbidden)]
     assert not bad, bad

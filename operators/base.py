@@ -1,0 +1,62 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""What the solver operators share: polls, execute/invoke/modal around a Job."""
+from __future__ import annotations
+
+from . import runner, webmesh, webstate
+from .runner import error_line
+
+
+def active_web(context):
+    obj = getattr(context, "active_object", None)
+    return obj if webstate.is_web(obj) else None
+
+
+def poll_active_web(cls, context) -> bool:
+    obj = active_web(context)
+    if obj is None:
+        cls.poll_message_set("Select a Gridshell web (make it the active object)")
+        return False
+    if context.mode != "OBJECT":
+        cls.poll_message_set("Switch to Object Mode")
+        return False
+    if obj.name in runner.RUNNING:
+        cls.poll_message_set("The solver is working on this web (Esc stops it)")
+        return False
+    return True
+
+
+def restore_start(context, job) -> None:
+    """Fail callback of jobs on an existing web: show the web as it was."""
+    obj = job.obj()
+    if obj is not None:
+        webmesh.show_web(obj.data, job.P0, obj.gridshell.faces)
+
+
+class SolverOperator:
+    """Mixin: ``make_job(context)`` returns a :class:`runner.Job` (or raises
+    InputError before changing anything); execute runs it synchronously,
+    invoke modally with a timer (see ``runner``)."""
+
+    def _job_or_report(self, context):
+        try:
+            return self.make_job(context)
+        except Exception as exc:  # noqa: BLE001 - bad input: one line, nothing created
+            self.report({"ERROR"}, error_line(exc))
+            return None
+
+    def execute(self, context):
+        job = self._job_or_report(context)
+        if job is None:
+            return {"CANCELLED"}
+        return runner.run_sync(self, context, job)
+
+    def invoke(self, context, event):
+        job = self._job_or_report(context)
+        if job is None:
+            return {"CANCELLED"}
+        if context.window is None:
+            return runner.run_sync(self, context, job)
+        return runner.start_modal(self, context, job)
+
+    def modal(self, context, event):
+        return runner.modal_event(self, context, event)

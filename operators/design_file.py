@@ -1,0 +1,164 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Save and load the settings as the command line's JSON design file, and
+presets: the same files, kept in the extension's user folder."""
+from __future__ import annotations
+
+import json
+import os
+
+import bpy
+from bpy.props import StringProperty
+from bpy_extras.io_utils import ExportHelper, ImportHelper
+
+from ..solver import design as DS
+from ..solver.errors import InputError
+from .build_web import design_from_settings
+from .runner import error_line
+
+#: The extension's package (``bl_ext.<repo>.gridshell_webs``).
+ROOT_PACKAGE = __package__.rsplit(".", 1)[0]
+
+#: design key -> scene.gridshell property
+SETTING_OF_KEY = {"kind": "kind", "cols": "cols", "rows": "rows", "iterations": "iterations",
+                  "tolerance": "tolerance", "lambda-fair": "lambda_fair",
+                  "lambda-appro": "lambda_appro", "lambda-guide": "lambda_guide",
+                  "flip-side": "flip_side", "width-start": "width_start", "width-end": "width_end",
+                  "tilt-start": "tilt_start", "tilt-end": "tilt_end"}
+
+
+def presets_dir(create=True) -> str:
+    return bpy.utils.extension_path_user(ROOT_PACKAGE, path="presets", create=create)
+
+
+def save_design(gs, path) -> dict:
+    d = design_from_settings(gs)
+    tmp = path + ".tmp"
+    with open(tmp, "w", encoding="utf-8") as fh:
+        json.dump(d, fh, indent=1, sort_keys=True)
+        fh.write("\n")
+    os.replace(tmp, path)
+    return d
+
+
+def apply_design(gs, d: dict) -> list:
+    """Set the settings from a design dict (command-line keys). Returns the
+    keys that were not applied (inputs such as curve paths, solver-only keys).
+    InputError for an unknown key or a bad value."""
+    from .props import DEFAULT_WEIGHTS
+
+    skipped = []
+    values = {}
+    for k, v in d.items():
+        key = k.replace("_", "-")
+        if key not in DS.DEFAULTS:
+            raise InputError(f"unknown design key {k!r}")
+        if key not in SETTING_OF_KEY:
+            if v is not None and key != "config":
+                skipped.append(key)
+            continue
+        prop = SETTING_OF_KEY[key]
+        if v is None:
+            if prop in DEFAULT_WEIGHTS:
+                values[prop] = DEFAULT_WEIGHTS[prop]
+            continue
+        values[prop] = v
+    if "kind" in values:
+        values["kind"] = str(values["kind"]).upper()
+        if values["kind"] not in ("GGG", "AGG", "AAG"):
+            raise InputError(f"kind must be one of GGG, AGG, AAG, not {d.get('kind')!r}")
+    old = {p: getattr(gs, p) for p in values}
+    try:
+        for prop, v in values.items():
+            cur = getattr(gs, prop)
+            setattr(gs, prop, type(cur)(v) if not isinstance(cur, str) else v)
+    except (TypeError, ValueError) as exc:
+        for prop, v in old.items():
+            setattr(gs, prop, v)
+        raise InputError(f"bad value in the design file: {exc}") from None
+    for prop in DEFAULT_WEIGHTS:  # a weight the file leaves out is "not given": the default
+        key = "lambda-" + prop.split("_")[1]
+        if key not in d and key.replace("-", "_") not in d:
+            setattr(gs, prop, DEFAULT_WEIGHTS[prop])
+    return skipped
+
+
+class GRIDSHELL_OT_save_design(bpy.types.Operator, ExportHelper):
+    """Save the settings as a JSON design file (the command line's --config format)"""
+
+    bl_idname = "gridshell.save_design"
+    bl_label = "Save Design"
+    bl_options = {"REGISTER"}
+
+    filename_ext = ".json"
+    filter_glob: StringProperty(default="*.json", options={"HIDDEN"})
+
+    def execute(self, context):
+        try:
+            save_design(context.scene.gridshell, self.filepath)
+        except OSError as exc:
+            self.report({"ERROR"}, f"cannot write {self.filepath}: {exc.strerror or exc}")
+            return {"CANCELLED"}
+        self.report({"INFO"}, f"saved the design to {self.filepath}")
+        return {"FINISHED"}
+
+
+class GRIDSHELL_OT_load_design(bpy.types.Operator, ImportHelper):
+    """Load the settings from a JSON design file (the command line's --config format)"""
+
+    bl_idname = "gridshell.load_design"
+    bl_label = "Load Design"
+    bl_options = {"REGISTER", "UNDO"}
+
+    filename_ext = ".json"
+    filter_glob: StringProperty(default="*.json", options={"HIDDEN"})
+
+    def execute(self, context):
+        try:
+            skipped = apply_design(context.scene.gridshell, DS.load_config(self.filepath))
+        except Exception as exc:  # noqa: BLE001
+            self.report({"ERROR"}, error_line(exc))
+            return {"CANCELLED"}
+        msg = f"loaded the design {os.path.basename(self.filepath)}"
+        if skipped:
+            msg += f" (not settings here, ignored: {', '.join(skipped)})"
+        self.report({"INFO"}, msg)
+        return {"FINISHED"}
+
+
+class GRIDSHELL_OT_preset_add(bpy.types.Operator):
+    """Save the settings as a named preset (a design file in the extension's user folder)"""
+
+    bl_idname = "gridshell.preset_add"
+    bl_label = "Add Preset"
+    bl_options = {"REGISTER"}
+
+    name: StringProperty(name="Name", default="", description="Preset name")
+
+    def invoke(self, context, event):
+        return context.window_manager.invoke_props_dialog(self)
+
+    def execute(self, context):
+        name = bpy.path.clean_name(self.name.strip())
+        if not name.strip("_"):
+            self.report({"ERROR"}, "give the preset a name")
+            return {"CANCELLED"}
+        path = os.path.join(presets_dir(), name + ".json")
+        save_design(context.scene.gridshell, path)
+        self.report({"INFO"}, f"saved preset '{name}' to {path}")
+        return {"FINISHED"}
+
+
+class GRIDSHELL_MT_presets(bpy.types.Menu):
+    bl_idname = "GRIDSHELL_MT_presets"
+    bl_label = "Gridshell Presets"
+
+    def draw(self, context):
+        layout = self.layout
+        folder = presets_dir(create=False)
+        files = sorted(f for f in os.listdir(folder) if f.endswith(".json")) \
+            if folder and os.path.isdir(folder) else []
+        if not files:
+            layout.label(text="No presets yet (+ saves one)")
+        for f in files:
+            op = layout.operator("gridshell.load_design", text=os.path.splitext(f)[0])
+            op.filepath = os.path.join(folder, f)

@@ -1,0 +1,109 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Extract Slats: one mesh object per family in a collection "<web> Slats"."""
+from __future__ import annotations
+
+import numpy as np
+
+import bpy
+from bpy.props import FloatProperty, IntProperty
+
+from ..solver import slats as SL
+from ..solver import web as W
+from . import webmesh, webstate
+from .base import active_web, poll_active_web
+from .runner import error_line
+
+#: ID property marking objects and collections this operator made.
+MARK = "gridshell_slats_of"
+
+
+def family_mesh(name, slats):
+    """One mesh holding every slat of a family, each a separate connected
+    ribbon, with the FACE INT attribute ``gridshell_slat`` (index in the
+    family's list)."""
+    verts = np.concatenate([s.vertices for s in slats], axis=0)
+    offsets = np.cumsum([0] + [len(s.vertices) for s in slats[:-1]])
+    faces = np.concatenate([s.faces + o for s, o in zip(slats, offsets)], axis=0)
+    slat_of_face = np.concatenate([np.full(len(s.faces), i) for i, s in enumerate(slats)])
+    me = bpy.data.meshes.new(name)
+    me.vertices.add(len(verts))
+    me.vertices.foreach_set("co", verts.astype(np.float32).reshape(-1))
+    me.loops.add(faces.size)
+    me.loops.foreach_set("vertex_index", faces.reshape(-1).astype(np.int32))
+    me.polygons.add(len(faces))
+    me.polygons.foreach_set("loop_start", (np.arange(len(faces)) * 4).astype(np.int32))
+    me.update(calc_edges=True)
+    attr = me.attributes.new("gridshell_slat", "INT", "FACE")
+    attr.data.foreach_set("value", slat_of_face.astype(np.int32))
+    return me
+
+
+def _slat_collection(context, web):
+    """The collection "<web> Slats": ours from an earlier run (its old slat
+    objects are removed; anything else in it is left alone), or a new one."""
+    name = f"{web.name} Slats"
+    coll = bpy.data.collections.get(name)
+    if coll is not None and coll.get(MARK) == web.name:
+        for o in list(coll.objects):
+            if o.get(MARK) == web.name:
+                webmesh.remove_object(o)
+        return coll
+    coll = bpy.data.collections.new(name)
+    coll[MARK] = web.name
+    parent = web.users_collection[0] if web.users_collection else context.scene.collection
+    parent.children.link(coll)
+    return coll
+
+
+class GRIDSHELL_OT_extract_slats(bpy.types.Operator):
+    """Make slats from the active web's inner polylines: tangent slats for geodesic, normal lamellas for asymptotic families"""
+
+    bl_idname = "gridshell.extract_slats"
+    bl_label = "Extract Slats"
+    bl_options = {"REGISTER", "UNDO"}
+
+    every: IntProperty(name="Every", default=1, min=1, soft_max=10,
+                       description="Keep every k-th polyline of each family (kept families still "
+                                   "meet at nodes)")
+    width: FloatProperty(name="Width", default=0.0, min=0.0, soft_max=1.0, unit="LENGTH",
+                         description="Slat width in scene units (0: a quarter of the web's mean "
+                                     "edge length)")
+    thickness: FloatProperty(name="Thickness", default=0.0, min=0.0, soft_max=0.1, unit="LENGTH",
+                             description="Slat thickness in scene units (0: flat ribbons)")
+
+    @classmethod
+    def poll(cls, context):
+        return poll_active_web(cls, context)
+
+    def execute(self, context):
+        web = active_web(context)
+        try:
+            session = webstate.load_session(web)
+            P = session.P
+            width = self.width or 0.25 * W.reference_length(P[0])
+            slats = SL.extract_slats(P, web.gridshell.kind, every=self.every, width=width,
+                                     thickness=self.thickness)
+            if not any(slats.values()):
+                raise ValueError("no slats: the web has too few inner vertices")
+        except Exception as exc:  # noqa: BLE001
+            self.report({"ERROR"}, error_line(exc))
+            return {"CANCELLED"}
+        coll = _slat_collection(context, web)
+        made = []
+        for fam in W.FAMILIES:
+            if not slats[fam]:
+                continue
+            name = f"{web.name} Slats {fam}"
+            obj = bpy.data.objects.new(name, family_mesh(name, slats[fam]))
+            obj.matrix_world = web.matrix_world
+            obj[MARK] = web.name
+            obj["gridshell_family"] = fam
+            obj["gridshell_slat_ids"] = " ".join(s.id for s in slats[fam])
+            obj["gridshell_slat_lengths"] = np.array([s.length for s in slats[fam]], dtype=np.float64)
+            obj["gridshell_slat_type"] = slats[fam][0].type
+            coll.objects.link(obj)
+            made.append(f"{len(slats[fam])} {fam}")
+        total = sum(s.length for f in W.FAMILIES for s in slats[f])
+        self.report({"INFO"}, f"extracted slats of '{web.name}' into '{coll.name}': "
+                              f"{', '.join(made)}; total length {total:.3f}")
+        return {"FINISHED"}

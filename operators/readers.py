@@ -1,0 +1,151 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Blender data in: curves and grid meshes as NumPy arrays (world coordinates).
+
+Never changes the objects it reads. Every problem raises
+:class:`solver.errors.InputError` with one line naming the object.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+import bpy
+
+from ..solver.errors import InputError
+
+
+def world_matrix(obj) -> np.ndarray:
+    return np.array(obj.matrix_world, dtype=np.float64)
+
+
+def to_world(co: np.ndarray, M: np.ndarray) -> np.ndarray:
+    return co @ M[:3, :3].T + M[:3, 3]
+
+
+def _mesh_arrays(me):
+    nv, ne = len(me.vertices), len(me.edges)
+    co = np.empty(nv * 3, dtype=np.float64)
+    me.vertices.foreach_get("co", co)
+    ed = np.empty(ne * 2, dtype=np.int64)
+    me.edges.foreach_get("vertices", ed)
+    return co.reshape(nv, 3), ed.reshape(ne, 2), len(me.polygons)
+
+
+def _evaluated_curve_mesh(obj, depsgraph):
+    """(co, edges, n_faces) of the depsgraph-evaluated curve (modifiers applied)."""
+    ev = obj.evaluated_get(depsgraph)
+    try:
+        me = ev.to_mesh()
+        return _mesh_arrays(me) if me is not None else (np.zeros((0, 3)), np.zeros((0, 2), int), 0)
+    finally:
+        ev.to_mesh_clear()
+
+
+def _centerline_mesh(obj):
+    """The curve's centre line when bevel/extrude turn it into a surface: a
+    temporary copy of its data with bevel and extrude off (modifiers are not
+    applied to it). The copy is ours and removed again."""
+    data = obj.data.copy()
+    tmp = None
+    try:
+        data.bevel_depth = 0.0
+        data.extrude = 0.0
+        data.bevel_object = None
+        if hasattr(data, "bevel_mode"):
+            data.bevel_mode = "ROUND"
+        tmp = bpy.data.objects.new("gridshell_tmp_centerline", data)
+        me = tmp.to_mesh()
+        try:
+            return _mesh_arrays(me)
+        finally:
+            tmp.to_mesh_clear()
+    finally:
+        if tmp is not None:
+            bpy.data.objects.remove(tmp)
+        bpy.data.curves.remove(data)
+
+
+def first_polyline(co: np.ndarray, edges: np.ndarray):
+    """Points of the first spline of an evaluated curve mesh and whether it is
+    closed. Vertices come spline by spline; the first spline runs 0, 1, ... as
+    long as edges (i, i+1) exist; a closing edge (0, k-1) marks it cyclic."""
+    if len(co) == 0:
+        return co, False
+    pairs = {(int(min(a, b)), int(max(a, b))) for a, b in edges}
+    k = 1
+    while (k - 1, k) in pairs:
+        k += 1
+    cyclic = k > 2 and (0, k - 1) in pairs
+    return co[:k], cyclic
+
+
+def read_curve(obj, depsgraph, role: str = "curve", min_points: int = 3):
+    """World-space polyline (k, 3) of the first spline of curve object ``obj``
+    as Blender evaluates it (POLY, NURBS, Bézier; modifiers, resolution and
+    transform applied). Returns (points, notes) where notes lists things the
+    user may want to know (other splines ignored, bevel ignored)."""
+    if obj is None:
+        raise InputError(f"no {role}: pick a curve object")
+    if obj.type != "CURVE":
+        raise InputError(f"'{obj.name}' is a {obj.type.lower()} object, not a curve: "
+                         f"pick a curve object as the {role}")
+    notes = []
+    data = obj.data
+    if len(data.splines) == 0:
+        raise InputError(f"curve '{obj.name}' is empty (no splines): draw a curve first")
+    co, edges, nfaces = _evaluated_curve_mesh(obj, depsgraph)
+    if nfaces:
+        co, edges, _ = _centerline_mesh(obj)
+        notes.append(f"'{obj.name}': bevel/extrude ignored, centre line used"
+                     + (" (its modifiers are not applied)" if len(obj.modifiers) else ""))
+    if len(data.splines) > 1:
+        notes.append(f"'{obj.name}': only its first spline is used ({len(data.splines)} splines)")
+    pts, cyclic = first_polyline(co, edges)
+    if cyclic or data.splines[0].use_cyclic_u:
+        raise InputError(f"curve '{obj.name}' is cyclic (closed): the {role} must be an open curve; "
+                         "turn off Cyclic or cut it open")
+    if len(pts) == 0:
+        raise InputError(f"curve '{obj.name}' is empty (it evaluates to no points): draw a curve first")
+    if len(pts) < min_points:
+        raise InputError(f"curve '{obj.name}' has only {len(pts)} point{'s' if len(pts) != 1 else ''}: "
+                         f"the {role} needs a bent curve of at least {min_points} points")
+    X = to_world(pts, world_matrix(obj))
+    if not np.all(np.isfinite(X)):
+        raise InputError(f"curve '{obj.name}' has NaN or infinite coordinates")
+    return X, notes
+
+
+def grid_shape(obj):
+    """(rows, cols) of a plain row-major grid mesh (vertex i = r*cols + c, as a
+    grid primitive or an imported web has), from its topology. Raises
+    InputError when the mesh is not such a grid."""
+    me = obj.data
+    nv = len(me.vertices)
+    ed = np.empty(len(me.edges) * 2, dtype=np.int64)
+    me.edges.foreach_get("vertices", ed)
+    ed = np.sort(ed.reshape(-1, 2), axis=1)
+    not_grid = InputError(
+        f"'{obj.name}' is a mesh but not a row-major grid of vertices (like a web or a 2-row "
+        f"strip): pick a curve, a web or a strip")
+    if nv < 8 or len(ed) == 0:
+        raise not_grid
+    nbr0 = ed[ed[:, 0] == 0, 1]
+    others = nbr0[nbr0 > 1]
+    if 1 not in nbr0 or others.size == 0:
+        raise not_grid
+    n = int(others.min())
+    if n < 4 or nv % n:
+        raise not_grid
+    d = ed[:, 1] - ed[:, 0]
+    same_row = (ed[:, 0] // n) == (ed[:, 1] // n)
+    ok = ((d == 1) & same_row) | (d == n) | ((d == n + 1) & ~same_row) | ((d == n - 1) & ~same_row)
+    if not ok.all():
+        raise not_grid
+    return nv // n, n
+
+
+def read_grid(obj):
+    """World-space web (m, n, 3) of a grid mesh (see :func:`grid_shape`)."""
+    m, n = grid_shape(obj)
+    co = np.empty(m * n * 3, dtype=np.float64)
+    obj.data.vertices.foreach_get("co", co)
+    return to_world(co.reshape(-1, 3), world_matrix(obj)).reshape(m, n, 3)

@@ -1,0 +1,45 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Re-solve: optimize the whole active web again with its (edited) weights."""
+from __future__ import annotations
+
+import bpy
+
+from . import runner, webstate
+from .base import SolverOperator, active_web, poll_active_web, restore_start
+
+
+def make_resolve_job(context):
+    obj = active_web(context)
+    session = webstate.load_session(obj)
+
+    def steps():
+        # tolerance 0: optimize the total energy with the (possibly changed)
+        # weights until it stalls, even when E_c is already below tolerance
+        for rec in session.optimize_steps(obj.gridshell.iterations, tolerance=0.0):
+            yield ("iteration", rec)
+
+    def finish(ctx, job):
+        o = job.obj()
+        webstate.store(o, session, reset=True)
+        webstate.evaluate_and_show(o, session, job.seconds)
+        job.finish_message = "re-solved " + webstate.summary(o)
+
+    total = max(obj.gridshell.iterations, 1)
+    return runner.Job(obj.name, session, steps(), total=total, unit="iteration",
+                      label="Re-solve", faces=obj.gridshell.faces, finish=finish,
+                      fail=restore_start)
+
+
+class GRIDSHELL_OT_resolve(SolverOperator, bpy.types.Operator):
+    """Optimize the whole active web again with its current weights (up to its iterations, until the energy stalls) and make the result the Reset point"""
+
+    bl_idname = "gridshell.resolve"
+    bl_label = "Re-solve"
+    bl_options = {"REGISTER", "UNDO"}
+
+    @classmethod
+    def poll(cls, context):
+        return poll_active_web(cls, context)
+
+    def make_job(self, context):
+        return make_resolve_job(context)

@@ -1,0 +1,222 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Long solver work, step by step: the logic behind the modal operators.
+
+A :class:`Job` wraps a :class:`solver.WebSession` and one of its generators
+(``grow_steps``, ``optimize_steps``, ``design.polish``). :meth:`Job.advance`
+runs steps for a time budget and returns; after each step the session holds a
+consistent web, and :meth:`Job.cancel` closes the generator, whose ``finally``
+keeps the best state so far. Nothing here needs an event loop, so the tests
+call it directly.
+
+The operators use it in two ways (``SolverOperator`` in ``base.py``):
+
+* ``execute``: :func:`run_sync` runs the job to the end (scripts, headless).
+* ``invoke``: :func:`start_modal` adds a window timer; :func:`modal_event`
+  handles each event: TIMER advances the job and shows the web, ESC stops
+  keeping the last good state. It reads only ``op._job``, ``op._timer`` and
+  ``op.report``, so a stand-in object can drive it in tests.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+import bpy
+
+from ..solver.errors import InputError
+from . import webmesh
+
+#: Names of the web objects a modal job is working on (their operators' polls
+#: refuse a second job on the same web).
+RUNNING = set()
+
+#: Seconds of solver work per timer event (the UI stays responsive).
+STEP_BUDGET = 0.08
+TIMER_INTERVAL = 0.02
+
+
+class Job:
+    """One piece of long work on a web object.
+
+    obj_name: the web object (looked up again at every step: Python
+    references go stale across undo); session: the WebSession; steps: a
+    generator yielding ("row", m), ("iteration", record) or a record dict;
+    total: expected number of units (rows for growth, iterations otherwise);
+    unit: "row" or "iteration"; finish(context, job): writes the final state
+    (called once, also after cancel); fail(context, job): undoes what the
+    job showed when it raised (called instead of finish).
+    """
+
+    def __init__(self, obj_name, session, steps, *, total, unit, label, faces, finish, fail):
+        self.obj_name = obj_name
+        self.session = session
+        self.steps = steps
+        self.total = max(int(total), 1)
+        self.unit = unit
+        self.label = label
+        self.faces = faces
+        self.finish_cb = finish
+        self.fail_cb = fail
+        self.done = False
+        self.cancelled = False
+        self.units = 0
+        self.steps_taken = 0
+        self.last = None
+        self.t0 = time.perf_counter()
+        self.finish_message = label
+        self.P0 = session.P.copy()  # the web before the job (restored on failure)
+
+    # -------------------------------------------------------------- stepping
+    def _count(self, item):
+        self.steps_taken += 1
+        if isinstance(item, tuple):
+            what, val = item
+        else:
+            what, val = "iteration", item
+        if what == "iteration":
+            self.last = val
+        if what == self.unit:
+            self.units += 1
+
+    def advance(self, budget: float | None = None, max_steps: int | None = None) -> bool:
+        """Run steps for about ``budget`` seconds (default :data:`STEP_BUDGET`;
+        at least one step) or ``max_steps`` steps. True when the work is
+        complete. Exceptions propagate."""
+        if self.done:
+            return True
+        budget = STEP_BUDGET if budget is None else budget
+        t_end = time.perf_counter() + budget
+        k = 0
+        for item in self.steps:
+            self._count(item)
+            k += 1
+            if max_steps is not None and k >= max_steps:
+                break
+            if max_steps is None and time.perf_counter() >= t_end:
+                break
+        else:
+            self.done = True
+        if not np.all(np.isfinite(self.session.P)):
+            raise InputError("the solver produced non-finite coordinates; nothing was kept")
+        return self.done
+
+    def cancel(self) -> None:
+        """Stop: the generator's cleanup keeps the best state so far."""
+        self.steps.close()
+        self.cancelled = True
+        self.done = True
+
+    @property
+    def progress(self) -> float:
+        return min(self.units / self.total, 1.0)
+
+    @property
+    def seconds(self) -> float:
+        return time.perf_counter() - self.t0
+
+    def status_text(self) -> str:
+        m, n = self.session.shape
+        e = f", E_c {self.last['E_c']:.3g}" if self.last and "E_c" in self.last else ""
+        return (f"Gridshell: {self.label} {self.units}/{self.total} {self.unit}s, "
+                f"{m} × {n}{e} (Esc: stop and keep)")
+
+    # -------------------------------------------------------------- showing
+    def obj(self):
+        return bpy.data.objects.get(self.obj_name)
+
+    def show(self) -> None:
+        """Write the session's current positions into the web mesh."""
+        obj = self.obj()
+        if obj is None:
+            raise InputError(f"the web '{self.obj_name}' was deleted while the solver ran")
+        webmesh.show_web(obj.data, self.session.P, self.faces)
+
+
+def error_line(exc: Exception) -> str:
+    """One line for the user: an InputError's own text, otherwise the type too."""
+    if isinstance(exc, InputError):
+        return str(exc)
+    return f"solver failed ({type(exc).__name__}: {exc}); nothing was changed"
+
+
+def run_sync(op, context, job: Job):
+    """Run ``job`` to the end; the ``execute`` of a solver operator."""
+    try:
+        while not job.advance(budget=1e9):
+            pass
+        job.show()
+    except Exception as exc:  # noqa: BLE001 - any failure: undo what was shown, one line
+        job.fail_cb(context, job)
+        op.report({"ERROR"}, error_line(exc))
+        return {"CANCELLED"}
+    job.finish_cb(context, job)
+    op.report({"INFO"}, job.finish_message)
+    return {"FINISHED"}
+
+
+def start_modal(op, context, job: Job):
+    """Begin modal work (``invoke``): timer, progress, first preview."""
+    op._job = job
+    RUNNING.add(job.obj_name)
+    wm = context.window_manager
+    op._timer = wm.event_timer_add(TIMER_INTERVAL, window=context.window)
+    wm.progress_begin(0, 100)
+    wm.modal_handler_add(op)
+    _status(context, job.status_text())
+    return {"RUNNING_MODAL"}
+
+
+def _status(context, text):
+    ws = getattr(context, "workspace", None)
+    if ws is not None:
+        ws.status_text_set(text)
+
+
+def _cleanup(op, context):
+    RUNNING.discard(op._job.obj_name)
+    wm = context.window_manager
+    timer = getattr(op, "_timer", None)
+    if timer is not None:
+        wm.event_timer_remove(timer)
+        op._timer = None
+    wm.progress_end()
+    _status(context, None)
+    area = getattr(context, "area", None)
+    if area is not None:
+        area.tag_redraw()
+
+
+def modal_event(op, context, event):
+    """Handle one event of a running solver operator (see module docstring)."""
+    job: Job = op._job
+    try:
+        if event.type == "ESC" and event.value == "PRESS":
+            job.cancel()
+            job.show()
+            _cleanup(op, context)
+            job.finish_cb(context, job)
+            op.report({"WARNING"}, "stopped: " + job.finish_message)
+            return {"FINISHED"}
+        if event.type == "TIMER":
+            done = job.advance()
+            job.show()
+            if done:
+                _cleanup(op, context)
+                job.finish_cb(context, job)
+                op.report({"INFO"}, job.finish_message)
+                return {"FINISHED"}
+            context.window_manager.progress_update(int(100 * job.progress))
+            _status(context, job.status_text())
+            area = getattr(context, "area", None)
+            if area is not None:
+                area.tag_redraw()
+            return {"RUNNING_MODAL"}
+    except Exception as exc:  # noqa: BLE001
+        _cleanup(op, context)
+        job.fail_cb(context, job)
+        op.report({"ERROR"}, error_line(exc))
+        return {"CANCELLED"}
+    if event.type == "Z" and (event.ctrl or getattr(event, "oskey", False)):
+        return {"RUNNING_MODAL"}  # no undo while the solver runs
+    return {"PASS_THROUGH"}

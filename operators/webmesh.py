@@ -1,0 +1,157 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Blender data out: web meshes, their family edge attributes and error colours.
+
+A web mesh has vertex i = r*cols + c (``solver.web``), triangles split along
+the W diagonal v0-v2 (``solver.web.tri_faces``) or quads, and the attributes
+
+* ``gridshell_V``, ``gridshell_U``, ``gridshell_W``: BOOLEAN on EDGE, marking
+  each family's edges (with quad faces the W diagonals are not mesh edges, so
+  ``gridshell_W`` is all False),
+* ``gridshell_error``: FLOAT on POINT, the vertex's largest angle error in
+  degrees (0 on the boundary),
+* ``gridshell_error_color``: FLOAT_COLOR on POINT, the same on a blue-red ramp
+  over 0 .. :data:`ERROR_COLOR_MAX_DEG` (the active colour attribute).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+import bpy
+
+from ..solver import web as W
+
+FAMILY_ATTRS = {"V": "gridshell_V", "U": "gridshell_U", "W": "gridshell_W"}
+ERROR_ATTR = "gridshell_error"
+ERROR_COLOR_ATTR = "gridshell_error_color"
+#: Angle error (degrees) shown as full red; 0 is blue.
+ERROR_COLOR_MAX_DEG = 1.0
+
+
+def face_array(m: int, n: int, faces: str) -> np.ndarray:
+    return W.tri_faces(m, n) if faces == "TRIS" else W.quad_faces(m, n)
+
+
+def write_geometry(me, P: np.ndarray, faces: str = "TRIS") -> None:
+    """Replace the geometry of mesh ``me`` by web ``P`` (m, n, 3) with the
+    family edge attributes. Fast path: foreach_set, no Python loops."""
+    P = np.asarray(P, dtype=np.float64)
+    m, n = P.shape[:2]
+    F = face_array(m, n, faces)
+    k = F.shape[1]
+    me.clear_geometry()
+    me.vertices.add(m * n)
+    me.vertices.foreach_set("co", P.reshape(-1).astype(np.float32))
+    me.loops.add(F.size)
+    me.loops.foreach_set("vertex_index", F.reshape(-1).astype(np.int32))
+    me.polygons.add(len(F))
+    me.polygons.foreach_set("loop_start", (np.arange(len(F)) * k).astype(np.int32))
+    me.update(calc_edges=True)
+    write_family_attributes(me, n)
+
+
+def family_masks(edges: np.ndarray, n: int) -> dict:
+    """Boolean (E,) masks of the V, U and W edges among ``edges`` (E, 2)."""
+    a, b = np.sort(edges, axis=1).T
+    d = b - a
+    same_row = (a // n) == (b // n)
+    return {"V": (d == 1) & same_row, "U": d == n, "W": (d == n + 1) & ~same_row}
+
+
+def write_family_attributes(me, n: int) -> None:
+    ed = np.empty(len(me.edges) * 2, dtype=np.int64)
+    me.edges.foreach_get("vertices", ed)
+    masks = family_masks(ed.reshape(-1, 2), n)
+    for fam, name in FAMILY_ATTRS.items():
+        attr = me.attributes.get(name)
+        if attr is None or attr.domain != "EDGE" or attr.data_type != "BOOLEAN":
+            if attr is not None:
+                me.attributes.remove(attr)
+            attr = me.attributes.new(name, "BOOLEAN", "EDGE")
+        attr.data.foreach_set("value", masks[fam])
+
+
+def write_coords(me, P: np.ndarray) -> None:
+    """Move the vertices of a mesh that already has the web's topology."""
+    me.vertices.foreach_set("co", np.asarray(P, dtype=np.float32).reshape(-1))
+    me.update()
+
+
+def show_web(me, P: np.ndarray, faces: str) -> None:
+    """Coordinates in place when the size matches, new geometry otherwise."""
+    m, n = P.shape[:2]
+    if len(me.vertices) == m * n and len(me.polygons) == len(face_array(m, n, faces)):
+        write_coords(me, P)
+    else:
+        write_geometry(me, P, faces)
+
+
+def read_coords(me) -> np.ndarray:
+    """(N, 3) float64 of the mesh's (float32) vertex coordinates."""
+    co = np.empty(len(me.vertices) * 3, dtype=np.float64)
+    me.vertices.foreach_get("co", co)
+    return co.reshape(-1, 3)
+
+
+def error_colors(err: np.ndarray, top: float = ERROR_COLOR_MAX_DEG) -> np.ndarray:
+    """RGBA (N, 4) float32: blue (0) - cyan - green - yellow - red (>= top)."""
+    t = np.clip(np.asarray(err, float) / top, 0.0, 1.0)
+    stops = np.array([[0.05, 0.15, 0.9], [0.0, 0.8, 0.9], [0.1, 0.8, 0.1],
+                      [0.95, 0.85, 0.0], [0.9, 0.05, 0.05]])
+    x = t * (len(stops) - 1)
+    i = np.minimum(x.astype(int), len(stops) - 2)
+    f = (x - i)[:, None]
+    rgb = stops[i] * (1 - f) + stops[i + 1] * f
+    return np.concatenate([rgb, np.ones((len(t), 1))], axis=1).astype(np.float32)
+
+
+def write_errors(me, vertex_error: np.ndarray) -> None:
+    """``gridshell_error`` and its colour attribute (made active)."""
+    err = np.asarray(vertex_error, dtype=np.float64).reshape(-1)
+    attr = me.attributes.get(ERROR_ATTR)
+    if attr is None or attr.domain != "POINT" or attr.data_type != "FLOAT":
+        if attr is not None:
+            me.attributes.remove(attr)
+        attr = me.attributes.new(ERROR_ATTR, "FLOAT", "POINT")
+    attr.data.foreach_set("value", err.astype(np.float32))
+    col = me.color_attributes.get(ERROR_COLOR_ATTR)
+    if col is None or col.domain != "POINT" or col.data_type != "FLOAT_COLOR":
+        if col is not None:
+            me.color_attributes.remove(col)
+        col = me.color_attributes.new(ERROR_COLOR_ATTR, "FLOAT_COLOR", "POINT")
+    col.data.foreach_set("color", error_colors(err).reshape(-1))
+    me.color_attributes.active_color = col
+    try:
+        me.color_attributes.render_color_index = me.color_attributes.active_color_index
+    except (AttributeError, TypeError):
+        pass
+    me.update()
+
+
+def new_web_object(context, name: str, P: np.ndarray, faces: str):
+    """A new mesh object ``name`` holding web P (world coordinates, identity
+    transform), linked to the active collection, made active and selected."""
+    me = bpy.data.meshes.new(name)
+    write_geometry(me, P, faces)
+    obj = bpy.data.objects.new(name, me)
+    coll = getattr(context, "collection", None) or context.scene.collection
+    coll.objects.link(obj)
+    select_only(context, obj)
+    return obj
+
+
+def select_only(context, obj) -> None:
+    """Make ``obj`` the active, only selected object (selection is view-layer
+    state, not object data)."""
+    vl = context.view_layer
+    for o in context.selected_objects:
+        o.select_set(False)
+    obj.select_set(True)
+    vl.objects.active = obj
+
+
+def remove_object(obj) -> None:
+    """Remove an object *we created* and its mesh."""
+    me = obj.data if obj.type == "MESH" else None
+    bpy.data.objects.remove(obj)
+    if me is not None and me.users == 0:
+        bpy.data.meshes.remove(me)

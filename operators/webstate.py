@@ -1,0 +1,196 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The solver state a web object carries, so a saved .blend can continue.
+
+``obj.gridshell`` (``props.GridshellWeb``) holds the kind, size, design (JSON
+with the command line's keys), the solver settings to continue with and the
+results. The arrays go into the ID property group ``obj["gridshell_state"]``
+(doubles, so nothing is lost to the mesh's float32 coordinates):
+
+====================  ==========================================================
+``P``                 current positions, rows*cols*3
+``aux``, ``aux_shape``  the solver's auxiliaries (normals, binormals) for ``P``
+``appro_ids/pos``     first-strip approximation targets (paper Eq. 10)
+``guide_points``      guide polyline (k*3) and ``guide_column`` (absent: none)
+``L``                 reference length of the session
+``reset_P``           positions of the last Build Web or Re-solve
+``reset_aux``         their auxiliaries
+====================  ==========================================================
+
+ID properties do not follow topology edits: a mesh whose vertex count is no
+longer rows x cols is reported, and Reset rebuilds its geometry.
+"""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from .. import solver as S
+from ..solver import design as DS
+from ..solver import optimize as OPT
+from ..solver.errors import InputError
+from . import webmesh
+from .props import DEFAULT_WEIGHTS
+
+STATE_KEY = "gridshell_state"
+FAMILIES = ("V", "U", "W")
+
+#: Design keys that name inputs (arrays in a run; object names on a web).
+INPUT_KEYS = ("curve", "curve2", "guide", "strip", "web")
+
+
+def is_web(obj) -> bool:
+    return obj is not None and obj.type == "MESH" and obj.gridshell.is_web
+
+
+def weights_and_given(pg):
+    """solver Weights from a settings/web PropertyGroup; a weight at the
+    solver's default counts as not given (the polish may lower it)."""
+    w = OPT.Weights(fair=pg.lambda_fair, appro=pg.lambda_appro, guide=pg.lambda_guide)
+    given = tuple(attr for attr, key in (("fair", "lambda_fair"), ("appro", "lambda_appro"),
+                                         ("guide", "lambda_guide"))
+                  if not np.isclose(getattr(pg, key), DEFAULT_WEIGHTS[key], rtol=1e-6, atol=0))
+    return w, given
+
+
+def design_json(d: dict, names: dict) -> str:
+    """JSON of a normalized design with input arrays replaced by object names."""
+    out = {}
+    for k, v in d.items():
+        if k in INPUT_KEYS:
+            v = names.get(k) if v is not None else None
+        elif isinstance(v, np.generic):
+            v = v.item()
+        out[k] = v
+    return json.dumps(out, sort_keys=True)
+
+
+def _arr(state, key, dtype=np.float64):
+    if key not in state:
+        return None
+    return np.array(state[key], dtype=dtype)
+
+
+def store(obj, session, *, reset: bool) -> None:
+    """Write the session's arrays to ``obj["gridshell_state"]`` (and make the
+    current positions the reset point when ``reset``)."""
+    old = obj.get(STATE_KEY)
+    st = {}
+    if old is not None and not reset:
+        for k in old.keys():
+            v = old[k]
+            if hasattr(v, "to_list"):  # IDPropertyArray: copy out of the group we replace
+                v = np.array(v.to_list(), dtype=np.int32 if v.typecode == "i" else np.float64)
+            st[k] = v
+    m, n = session.shape
+    st["P"] = np.ascontiguousarray(session.P, dtype=np.float64).reshape(-1)
+    st["rows"], st["cols"] = int(m), int(n)
+    st["L"] = float(session.L)
+    for key in ("aux", "aux_shape", "appro_ids", "appro_pos", "guide_points", "guide_column"):
+        st.pop(key, None)
+    if session.aux is not None and session.aux.size:
+        st["aux"] = np.ascontiguousarray(session.aux, dtype=np.float64).reshape(-1)
+        st["aux_shape"] = [int(x) for x in session.aux.shape]
+    if session.appro_ids.size:
+        st["appro_ids"] = session.appro_ids.astype(np.int32)
+        st["appro_pos"] = np.ascontiguousarray(session.appro_pos, dtype=np.float64).reshape(-1)
+    if session.guide is not None:
+        st["guide_points"] = np.ascontiguousarray(session.guide.points, dtype=np.float64).reshape(-1)
+        st["guide_column"] = int(session.guide.column)
+    if reset:
+        st["reset_P"] = st["P"]
+        st["reset_rows"] = int(m)
+        if "aux" in st:
+            st["reset_aux"] = st["aux"]
+            st["reset_aux_shape"] = st["aux_shape"]
+    obj[STATE_KEY] = st
+    obj.gridshell.rows, obj.gridshell.cols = int(m), int(n)
+
+
+def settings_of(obj) -> S.Settings:
+    """Solver settings of a web: the design's solver keys plus the web's own
+    iterations, tolerance and weights (which the panel edits)."""
+    pg = obj.gridshell
+    try:
+        d = json.loads(pg.design) if pg.design else {}
+    except json.JSONDecodeError:
+        d = {}
+    w, given = weights_and_given(pg)
+    defaults = DS.DEFAULTS
+    return S.Settings(kind=pg.kind, iterations=int(pg.iterations), tolerance=float(pg.tolerance),
+                      optimize_every=int(d.get("optimize-every") or defaults["optimize-every"]),
+                      sweeps=int(d.get("sweeps") or defaults["sweeps"]),
+                      propagation=d.get("propagation") or defaults["propagation"],
+                      optimizer=d.get("optimizer") or defaults["optimizer"],
+                      weights=w, given=given)
+
+
+def load_session(obj, *, reset: bool = False) -> S.WebSession:
+    """Rebuild the web's :class:`WebSession` from its stored state.
+
+    Positions: the stored doubles while the mesh still shows them (float32
+    rounding), else the mesh's own coordinates (the user moved vertices; the
+    auxiliaries are then recomputed). ``reset``: the reset positions instead.
+    """
+    pg = obj.gridshell
+    st = obj.get(STATE_KEY)
+    if st is None or "P" not in st:
+        raise InputError(f"'{obj.name}' has no stored solver state: build a new web from its curve")
+    n = int(st["cols"])
+    aux = None
+    if reset:
+        P = _arr(st, "reset_P").reshape(-1, n, 3)
+        if "reset_aux" in st:
+            aux = _arr(st, "reset_aux").reshape(tuple(st["reset_aux_shape"]))
+    else:
+        m = int(st["rows"])
+        co = webmesh.read_coords(obj.data)
+        if len(co) != m * n:
+            raise InputError(
+                f"web '{obj.name}' has {len(co)} vertices, not rows × cols = {m} × {n} = {m * n}: "
+                "its topology was edited; use Reset or build a new web")
+        P = _arr(st, "P").reshape(m, n, 3)
+        if np.array_equal(P.reshape(-1, 3).astype(np.float32), co.astype(np.float32)):
+            if "aux" in st:
+                aux = _arr(st, "aux").reshape(tuple(st["aux_shape"]))
+        else:
+            P = co.reshape(m, n, 3)
+    ids = _arr(st, "appro_ids", np.int64)
+    pos = _arr(st, "appro_pos")
+    guide = None
+    if "guide_points" in st:
+        guide = OPT.Guide(_arr(st, "guide_points").reshape(-1, 3), int(st["guide_column"]))
+    s = S.WebSession(P, settings_of(obj), ids, None if pos is None else pos.reshape(-1, 3),
+                     guide, float(st["L"]))
+    if aux is not None:
+        s.aux = aux
+    return s
+
+
+def evaluate_and_show(obj, session=None, seconds=None) -> S.Evaluation:
+    """Evaluate the web *as the mesh holds it* (float32 coordinates), so the
+    stored E_c is the solver's evaluation of the mesh; store the results and
+    write the error attributes."""
+    pg = obj.gridshell
+    n = pg.cols
+    P = webmesh.read_coords(obj.data).reshape(-1, n, 3)
+    ev = S.evaluate(P, pg.kind)
+    pg.E_c = ev.E_c
+    pg.converged = bool(pg.tolerance > 0 and ev.E_c <= pg.tolerance)
+    pg.fairness = ev.E_fair_per_vertex
+    pg.angle_max = [ev.angle_deg[f]["max"] for f in FAMILIES]
+    pg.angle_mean = [ev.angle_deg[f]["mean"] for f in FAMILIES]
+    if session is not None:
+        pg.status = session.status or ""
+        pg.iterations_done += int(session.iterations)
+    if seconds is not None:
+        pg.seconds = float(seconds)
+    webmesh.write_errors(obj.data, ev.vertex_error)
+    return ev
+
+
+def summary(obj) -> str:
+    pg = obj.gridshell
+    return (f"{pg.kind} web '{obj.name}' {pg.rows} × {pg.cols}: E_c {pg.E_c:.3g}"
+            f"{' (converged)' if pg.converged else ''}, max angle error "
+            f"{max(pg.angle_max):.3g}°, {pg.seconds:.2f} s")

@@ -1,0 +1,92 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The active web: its results, its solver settings and what to do next."""
+import bpy
+
+from .main import GridshellPanel, draw_message
+
+#: Family types per kind (as solver.web.KINDS), for the labels only.
+TYPES = {"GGG": "GGG", "AGG": "AGG", "AAG": "GAA"}
+
+
+def active_web(context):
+    obj = getattr(context, "active_object", None)
+    if obj is not None and obj.type == "MESH" and obj.gridshell.is_web:
+        return obj
+    return None
+
+
+class GRIDSHELL_PT_web(GridshellPanel, bpy.types.Panel):
+    bl_idname = "GRIDSHELL_PT_web"
+    bl_label = "Active Web"
+
+    @classmethod
+    def poll(cls, context):
+        return super().poll(context) and active_web(context) is not None
+
+    def draw(self, context):
+        obj = active_web(context)
+        pg = obj.gridshell
+        layout = self.layout
+        box = layout.box()
+        box.label(text=f"{obj.name}", icon="OUTLINER_OB_MESH")
+        box.label(text=f"{pg.kind} web, {pg.rows} × {pg.cols} vertices, {pg.faces.lower()}")
+        if len(obj.data.vertices) != pg.rows * pg.cols:
+            col = box.column()
+            col.alert = True
+            draw_message(col, f"The mesh has {len(obj.data.vertices)} vertices, not "
+                              f"{pg.rows} × {pg.cols}: topology edited; Reset restores it",
+                         icon="ERROR")
+        row = box.row()
+        row.label(text=f"E_c {pg.E_c:.3g}")
+        row.label(text="converged" if pg.converged else "not converged",
+                  icon="CHECKMARK" if pg.converged else "X")
+        box.label(text=f"Fairness {pg.fairness:.3g} per vertex")
+        types = TYPES[pg.kind]
+        for i, fam in enumerate("VUW"):
+            box.label(text=f"{fam} ({types[i]}): max {pg.angle_max[i]:.3g}°, "
+                           f"mean {pg.angle_mean[i]:.3g}°")
+        box.label(text=f"{pg.seconds:.2f} s, {pg.iterations_done} iterations"
+                       + (f", {pg.status}" if pg.status else ""), icon="TIME")
+        if pg.warning:
+            col = layout.column()
+            col.alert = True
+            draw_message(col, pg.warning, icon="ERROR")
+
+        col = layout.column(align=True)
+        col.prop(pg, "iterations")
+        col.prop(pg, "tolerance")
+        col = layout.column(align=True)
+        col.prop(pg, "lambda_fair")
+        col.prop(pg, "lambda_appro")
+        col.prop(pg, "lambda_guide")
+
+        row = layout.row(align=True)
+        row.prop(pg, "add_rows", text="Rows")
+        row.operator("gridshell.propagate", icon="ADD").rows = pg.add_rows
+        row = layout.row(align=True)
+        row.prop(pg, "add_iterations", text="Iterations")
+        row.operator("gridshell.optimize", icon="PLAY").iterations = pg.add_iterations
+        row = layout.row(align=True)
+        row.operator("gridshell.resolve", icon="FILE_REFRESH")
+        row.operator("gridshell.reset", icon="LOOP_BACK")
+
+        space = getattr(context, "space_data", None)
+        shading = getattr(space, "shading", None)
+        if shading is not None and shading.type == "SOLID":
+            layout.prop(shading, "color_type", text="Colour")
+
+
+class GRIDSHELL_PT_slats(GridshellPanel, bpy.types.Panel):
+    bl_idname = "GRIDSHELL_PT_slats"
+    bl_label = "Slats"
+    bl_parent_id = "GRIDSHELL_PT_web"
+
+    def draw(self, context):
+        pg = active_web(context).gridshell
+        col = self.layout.column(align=True)
+        col.prop(pg, "slat_every")
+        col.prop(pg, "slat_width")
+        col.prop(pg, "slat_thickness")
+        op = self.layout.operator("gridshell.extract_slats", icon="MOD_SOLIDIFY")
+        op.every, op.width, op.thickness = pg.slat_every, pg.slat_width, pg.slat_thickness
+        self.layout.operator("gridshell.export_web", icon="EXPORT")

@@ -1,0 +1,210 @@
+"""Slats and lamellas from a web (paper §4, Fig. 3c and Fig. 15).
+
+A web ``P`` (m, n, 3) is built into a gridshell from its *inner* vertices
+(1 <= r <= m-2, 1 <= c <= n-2; the boundary rows and columns only support
+the energy, paper Fig. 3c). Each polyline of a family becomes one slat, a
+ribbon along the polyline:
+
+* geodesic polylines (type G) give **slats tangent to the surface**: the width
+  direction is ``unit(n x t)``, in the tangent plane, across the polyline;
+* asymptotic polylines (type A) give **lamellas normal to the surface**: the
+  width direction is the surface normal ``n`` itself;
+
+with ``t`` the polyline's tangent (central differences) and ``n`` the web's
+normal at the vertex: the auxiliary normal the energy minimizes
+(:func:`solver.energy.evaluate`'s ``aux[:, 0:3]``), never a frame of the
+polyline itself. Normals are oriented consistently over the web (along
+``c_V x c_U``), so every ribbon's width direction is continuous along it.
+
+Keeping every k-th polyline (``every=k``): V rows ``r ≡ r0``, U columns
+``c ≡ c0``, W diagonals ``c - r ≡ c0 - r0`` (mod k), so the three kept families
+still meet at the nodes ``(r0 + i k, c0 + j k)`` (paper Fig. 15). ``r0``, ``c0``
+default to the choice that centres the kept lines in the inner web.
+
+Slat ids: ``"V12"`` (row 12), ``"U07"`` (column 7), ``"W-3"`` (diagonal
+c - r = -3), in web indices. Lengths are along the polyline (centre line).
+Everything is vectorized per polyline; no bpy.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import web as W
+from .errors import InputError
+
+
+@dataclass
+class Slat:
+    """One ribbon.
+
+    id: "V12", "U07", "W-3"; family: "V", "U" or "W"; type: "G" or "A";
+    nodes: (k,) flat web vertex indices r*n + c along the slat;
+    centerline: (k, 3) the web's vertices; width_dir: (k, 3) unit width
+    directions; vertices: (2k, 3) for a flat ribbon (edge a_i = p_i - w_i
+    width/2 at 2i, edge b_i = p_i + w_i width/2 at 2i+1) or (4k, 3) for a
+    solid one (thickness > 0: a_i, b_i, then the same offset by the thickness
+    direction, at 4i .. 4i+3); faces: (F, 4) quads into ``vertices``, (k-1)
+    flat or 4(k-1) + 2 solid (closed box); length: centre-line length.
+    """
+
+    id: str
+    family: str
+    type: str
+    nodes: np.ndarray
+    centerline: np.ndarray
+    width_dir: np.ndarray
+    vertices: np.ndarray
+    faces: np.ndarray
+    length: float
+
+
+def _unit(v):
+    L = np.linalg.norm(v, axis=-1, keepdims=True)
+    return np.divide(v, L, out=np.zeros_like(v), where=L > 0)
+
+
+def inner_normals(P, kind, normals=None):
+    """Unit normals (m, n, 3) at the inner vertices (boundary rows/columns 0),
+    oriented along c_V x c_U. ``normals``: (m, n, 3) per vertex or (K, 3) per
+    interior vertex in solver order (index (r-1)(n-2) + (c-1)); default: the
+    auxiliary normals that minimize E_c (:func:`solver.energy.evaluate`)."""
+    P = np.asarray(P, float)
+    m, n, _ = P.shape
+    K = (m - 2) * (n - 2)
+    if normals is None:
+        from .energy import evaluate
+        N = evaluate(P, kind).aux[:, 0:3]
+    else:
+        N = np.asarray(normals, float)
+        if N.shape == (m, n, 3):
+            N = N[1:-1, 1:-1].reshape(-1, 3)
+        elif N.shape != (K, 3):
+            raise InputError(f"normals have shape {N.shape}, expected {(m, n, 3)} or {(K, 3)}")
+    N = _unit(N).reshape(m - 2, n - 2, 3)
+    ref = np.cross(P[1:-1, 2:] - P[1:-1, :-2], P[2:, 1:-1] - P[:-2, 1:-1])
+    sign = np.where(np.einsum("rck,rck->rc", N, ref) < 0, -1.0, 1.0)
+    out = np.zeros_like(P)
+    out[1:-1, 1:-1] = N * sign[..., None]
+    return out
+
+
+def kept_lines(m, n, every=1, r0=None, c0=None):
+    """Kept polylines of the inner web: {"V": rows, "U": columns, "W": diagonal
+    offsets d = c - r}, each a sorted int array (lines with >= 2 inner vertices)."""
+    k = int(every)
+    if k != every or k < 1:
+        raise InputError(f"every must be a whole number of at least 1, not {every!r}")
+    if m < 4 or n < 4:
+        raise InputError(f"a web of {m} x {n} has too few inner vertices for slats "
+                         "(needs at least 4 rows and 4 columns)")
+    if r0 is None:
+        r0 = 1 + ((m - 3) % k) // 2
+    if c0 is None:
+        c0 = 1 + ((n - 3) % k) // 2
+    rows = np.arange(1, m - 1)
+    cols = np.arange(1, n - 1)
+    d = np.arange(1 - (m - 2), (n - 2) - 1 + 1)  # c - r over the inner web
+    count = np.minimum(m - 2, n - 2 - d) - np.maximum(1, 1 - d) + 1
+    d = d[count >= 2]
+    return {"V": rows[(rows - r0) % k == 0],
+            "U": cols[(cols - c0) % k == 0],
+            "W": d[(d - (c0 - r0)) % k == 0]}
+
+
+def polyline_nodes(m, n, family, index):
+    """(r, c) arrays of the inner vertices of one polyline, in order."""
+    if family == "V":
+        c = np.arange(1, n - 1)
+        return np.full_like(c, index), c
+    if family == "U":
+        r = np.arange(1, m - 1)
+        return r, np.full_like(r, index)
+    r = np.arange(max(1, 1 - index), min(m - 2, n - 2 - index) + 1)
+    return r, r + index
+
+
+def _tangents(X):
+    t = np.empty_like(X)
+    t[1:-1] = X[2:] - X[:-2]
+    t[0] = X[1] - X[0]
+    t[-1] = X[-1] - X[-2]
+    return _unit(t)
+
+
+def ribbon(X, wdir, tdir, width, thickness=0.0):
+    """Vertices and quads of a ribbon along X (k, 3) with unit width
+    directions wdir (k, 3) and thickness directions tdir (k, 3)."""
+    k = len(X)
+    a = X - 0.5 * width * wdir
+    b = X + 0.5 * width * wdir
+    i = np.arange(k - 1)
+    if thickness <= 0:
+        V = np.stack([a, b], axis=1).reshape(-1, 3)
+        F = np.stack([2 * i, 2 * i + 2, 2 * i + 3, 2 * i + 1], axis=1)
+        return V, F
+    off = thickness * tdir
+    V = np.stack([a, b, b + off, a + off], axis=1).reshape(-1, 3)  # 4 per station
+    sides = []
+    for s in range(4):  # side s joins corner s and s+1 of each cross-section
+        s1 = (s + 1) % 4
+        sides.append(np.stack([4 * i + s, 4 * i + 4 + s, 4 * i + 4 + s1, 4 * i + s1], axis=1))
+    caps = np.array([[3, 2, 1, 0], [4 * (k - 1), 4 * (k - 1) + 1, 4 * (k - 1) + 2, 4 * (k - 1) + 3]])
+    return V, np.concatenate(sides + [caps], axis=0)
+
+
+def extract_slats(P, kind, every=1, width=0.05, thickness=0.0, normals=None, r0=None, c0=None):
+    """Slats of web ``P`` (m, n, 3) of ``kind``.
+
+    Parameters
+    ----------
+    every : int >= 1
+        Keep every k-th polyline per family (see the module docstring).
+    width, thickness : float
+        Ribbon width (> 0) and thickness (>= 0; 0 = flat ribbons), in the
+        web's units. The thickness goes along the surface normal for
+        tangent slats and across the surface for lamellas.
+    normals : array, optional
+        Vertex normals, (m, n, 3) or (K, 3) (see :func:`inner_normals`).
+    r0, c0 : int, optional
+        A kept row and column (default: centred).
+
+    Returns
+    -------
+    dict {"V": [Slat, ...], "U": [...], "W": [...]}
+        Slats in index order per family.
+    """
+    kind = W.check_kind(kind)
+    P = np.asarray(P, float)
+    if P.ndim != 3 or P.shape[2] != 3:
+        raise InputError(f"a web has shape (rows, cols, 3), not {P.shape}")
+    if not np.all(np.isfinite(P)):
+        raise InputError("the web has NaN or infinite coordinates: no slats")
+    if not (np.isfinite(width) and width > 0):
+        raise InputError(f"slat width must be positive, not {width!r}")
+    if not (np.isfinite(thickness) and thickness >= 0):
+        raise InputError(f"slat thickness must not be negative, not {thickness!r}")
+    m, n, _ = P.shape
+    lines = kept_lines(m, n, every, r0, c0)
+    N = inner_normals(P, kind, normals)
+    types = W.KINDS[kind]
+    out = {}
+    for fam in W.FAMILIES:
+        slats = []
+        for idx in lines[fam]:
+            r, c = polyline_nodes(m, n, fam, int(idx))
+            X = P[r, c]
+            nv = N[r, c]
+            t = _tangents(X)
+            across = _unit(np.cross(nv, t))
+            if types[fam] == "G":
+                wdir, tdir = across, nv
+            else:
+                wdir, tdir = nv, -across
+            V, F = ribbon(X, wdir, tdir, float(width), float(thickness))
+            sid = f"{fam}{int(idx):02d}" if fam != "W" else f"W{int(idx)}"
+            length = float(np.linalg.norm(np.diff(X, axis=0), axis=1).sum())
+            slats.append(Slat(sid, fam, types[fam], r * n + c, X, wdir, V, F, length))
+        out[fam] = slats
+    return out

@@ -1,0 +1,168 @@
+"""The modal path, driven with stand-in events (timers never fire headless)."""
+from __future__ import annotations
+
+import sys
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+import bpy
+
+from gs_helpers import MODULE, build, check_consistent, datablock_counts, make_curve, web_array
+
+
+def ops_module(name):
+    return sys.modules[f"{MODULE}.operators.{name}"]
+
+
+def event(type_, value="NOTHING", ctrl=False):
+    return SimpleNamespace(type=type_, value=value, ctrl=ctrl, oskey=False, shift=False, alt=False)
+
+
+TIMER = event("TIMER")
+ESC = event("ESC", "PRESS")
+
+
+class StandIn(SimpleNamespace):
+    """Plays the operator instance: what modal() reads and calls."""
+
+    def __init__(self, job):
+        super().__init__(_job=job, _timer=None, reports=[])
+
+    def report(self, kind, message):
+        self.reports.append((next(iter(kind)), message))
+
+
+def view3d_override():
+    win = bpy.context.window
+    area = next(a for a in win.screen.areas if a.type == "VIEW_3D")
+    region = next(r for r in area.regions if r.type == "WINDOW")
+    return bpy.context.temp_override(window=win, area=area, region=region)
+
+
+@pytest.fixture
+def one_step_per_event(monkeypatch):
+    """Budget 0: each TIMER event runs exactly one solver step."""
+    monkeypatch.setattr(sys.modules[f"{MODULE}.operators.runner"], "STEP_BUDGET", 0.0)
+
+
+def drive(cls, op, events):
+    results = []
+    with view3d_override():
+        for ev in events:
+            results.append(cls.modal(op, bpy.context, ev))
+            if results[-1] != {"RUNNING_MODAL"} and results[-1] != {"PASS_THROUGH"}:
+                break
+    return results
+
+
+def test_timer_events_grow_the_web_until_done(one_step_per_event):
+    web = build(curve=make_curve(), kind="GGG")
+    job = ops_module("propagate").make_propagate_job(bpy.context, 3)
+    op = StandIn(job)
+    cls = bpy.types.GRIDSHELL_OT_propagate
+    shown = []
+    with view3d_override():
+        for _ in range(2000):
+            r = cls.modal(op, bpy.context, TIMER)
+            shown.append(len(web.data.vertices))
+            if r != {"RUNNING_MODAL"}:
+                break
+    assert r == {"FINISHED"}
+    # the mesh was redrawn while growing: 7, then 8 rows were shown before the end
+    assert {7 * 14, 8 * 14, 9 * 14} <= set(shown)
+    assert len(shown) > 3
+    check_consistent(web, 9)
+    assert op.reports[-1][0] == "INFO" and "added 3 rows" in op.reports[-1][1]
+
+
+def test_esc_stops_and_keeps_the_last_good_state(one_step_per_event):
+    web = build(curve=make_curve(), kind="AGG")
+    job = ops_module("propagate").make_propagate_job(bpy.context, 5)
+    op = StandIn(job)
+    res = drive(bpy.types.GRIDSHELL_OT_propagate, op, [TIMER] * 4 + [ESC])
+    assert res[:4] == [{"RUNNING_MODAL"}] * 4 and res[-1] == {"FINISHED"}
+    rows = web.gridshell.rows
+    assert 7 <= rows < 11
+    check_consistent(web, rows)
+    assert op.reports[-1][0] == "WARNING" and "stopped" in op.reports[-1][1]
+
+
+def test_other_events_pass_through_and_undo_is_blocked(one_step_per_event):
+    build(curve=make_curve(), kind="GGG")
+    job = ops_module("optimize").make_optimize_job(bpy.context, 5)
+    op = StandIn(job)
+    res = drive(bpy.types.GRIDSHELL_OT_optimize, op,
+                [event("MOUSEMOVE"), event("Z", "PRESS", ctrl=True), ESC])
+    assert res == [{"PASS_THROUGH"}, {"RUNNING_MODAL"}, {"FINISHED"}]
+
+
+def test_modal_build_creates_the_web_and_esc_keeps_it(one_step_per_event):
+    cu = make_curve()
+    bpy.context.scene.gridshell.curve = cu
+    bpy.context.scene.gridshell.cols, bpy.context.scene.gridshell.rows = 14, 8
+    job = ops_module("build_web").make_build_job(bpy.context)
+    web = bpy.data.objects["Arc Web"]
+    assert len(web.data.vertices) == 2 * 14  # the first strip, shown at once
+    op = StandIn(job)
+    drive(bpy.types.GRIDSHELL_OT_build_web, op, [TIMER] * 6 + [ESC])
+    rows = web.gridshell.rows
+    assert 3 <= rows < 8
+    check_consistent(web, rows)
+    assert bpy.context.active_object == web
+
+
+def test_a_failure_while_building_leaves_no_objects(one_step_per_event):
+    cu = make_curve()
+    bpy.context.scene.gridshell.curve = cu
+    bpy.context.scene.gridshell.cols, bpy.context.scene.gridshell.rows = 14, 8
+    before = datablock_counts()
+    job = ops_module("build_web").make_build_job(bpy.context)
+    InputError = sys.modules[f"{MODULE}.solver.errors"].InputError
+
+    def broken():
+        yield ("row", 3)
+        raise InputError("propagation of row 3 failed (non-finite vertices)")
+
+    job.steps = broken()
+    op = StandIn(job)
+    res = drive(bpy.types.GRIDSHELL_OT_build_web, op, [TIMER] * 3)
+    assert res[-1] == {"CANCELLED"}
+    assert op.reports[-1] == ("ERROR", "propagation of row 3 failed (non-finite vertices)")
+    assert datablock_counts() == before
+
+
+def test_a_failure_while_optimizing_restores_the_web(one_step_per_event):
+    web = build(curve=make_curve(), kind="GGG")
+    P0 = web_array(web).copy()
+    job = ops_module("optimize").make_optimize_job(bpy.context, 5)
+
+    def broken():
+        job.session.P = job.session.P * np.nan
+        yield {"E_c": 1.0}
+
+    job.steps = broken()
+    op = StandIn(job)
+    res = drive(bpy.types.GRIDSHELL_OT_optimize, op, [TIMER] * 2)
+    assert res[-1] == {"CANCELLED"}
+    assert "non-finite" in op.reports[-1][1]
+    assert np.array_equal(web_array(web), P0)  # no NaN reached the scene
+
+
+def test_invoke_without_event_loop_runs_execute():
+    build(curve=make_curve(), kind="GGG")
+    assert bpy.ops.gridshell.propagate("INVOKE_DEFAULT", rows=1) == {"FINISHED"}
+    assert bpy.context.active_object.gridshell.rows == 7
+
+
+def test_a_running_web_refuses_a_second_job():
+    web = build(curve=make_curve(), kind="GGG")
+    running = sys.modules[f"{MODULE}.operators.runner"].RUNNING
+    running.add(web.name)
+    try:
+        with pytest.raises(RuntimeError, match="poll"):
+            bpy.ops.gridshell.optimize(iterations=1)
+    finally:
+        running.discard(web.name)
+    assert bpy.ops.gridshell.optimize(iterations=1) == {"FINISHED"}

@@ -1,0 +1,78 @@
+"""Panel draw functions against a recording layout."""
+from __future__ import annotations
+
+import types
+
+import bpy
+
+from gs_helpers import S_CURVE, RecordingLayout, build, configure, make_curve
+
+
+def draw(name, context=None):
+    layout = RecordingLayout()
+    cls = getattr(bpy.types, name)
+    cls.draw(types.SimpleNamespace(layout=layout), context or bpy.context)
+    return layout
+
+
+def test_panels_are_in_the_gridshell_tab():
+    for name in ("GRIDSHELL_PT_main", "GRIDSHELL_PT_first_strip", "GRIDSHELL_PT_solver",
+                 "GRIDSHELL_PT_web", "GRIDSHELL_PT_slats"):
+        cls = getattr(bpy.types, name)
+        assert (cls.bl_space_type, cls.bl_region_type, cls.bl_category) == ("VIEW_3D", "UI", "Gridshell")
+
+
+def test_main_panel_shows_every_setting():
+    layout = draw("GRIDSHELL_PT_main")
+    for p in ("kind", "curve", "curve2", "guide", "cols", "rows", "faces"):
+        assert p in layout.props()
+    assert {"gridshell.build_web", "gridshell.load_design", "gridshell.save_design",
+            "gridshell.preset_add"} <= set(layout.ops())
+    strip = draw("GRIDSHELL_PT_first_strip").props()
+    assert strip == ["flip_side", "width_start", "width_end", "tilt_start", "tilt_end"]
+    solver = draw("GRIDSHELL_PT_solver").props()
+    assert solver == ["iterations", "tolerance", "lambda_fair", "lambda_appro", "lambda_guide"]
+
+
+def test_aag_inflection_warning():
+    configure(curve=make_curve("S", pts=S_CURVE), kind="AAG")
+    text = " ".join(draw("GRIDSHELL_PT_main").texts())
+    assert "inflection" in text
+    bpy.context.scene.gridshell.kind = "GGG"
+    assert "inflection" not in " ".join(draw("GRIDSHELL_PT_main").texts())
+    configure(curve=make_curve("Arc"), kind="AAG")
+    assert "inflection" not in " ".join(draw("GRIDSHELL_PT_main").texts())
+
+
+def test_active_web_panel_shows_the_results():
+    assert not bpy.types.GRIDSHELL_PT_web.poll(bpy.context)  # no web yet
+    web = build(curve=make_curve(), kind="AGG")
+    assert bpy.types.GRIDSHELL_PT_web.poll(bpy.context)
+    layout = draw("GRIDSHELL_PT_web")
+    text = "\n".join(layout.texts())
+    pg = web.gridshell
+    assert "AGG web, 6 × 14 vertices" in text
+    assert f"E_c {pg.E_c:.3g}" in text
+    assert ("converged" if pg.converged else "not converged") in text
+    assert f"V (A): max {pg.angle_max[0]:.3g}°" in text and "U (G)" in text and "W (G)" in text
+    assert f"Fairness {pg.fairness:.3g}" in text
+    assert " s, " in text and "iterations" in text
+    assert {"gridshell.propagate", "gridshell.optimize", "gridshell.resolve",
+            "gridshell.reset"} <= set(layout.ops())
+    assert {"lambda_fair", "lambda_appro", "lambda_guide", "iterations", "tolerance"} <= set(layout.props())
+    slats = draw("GRIDSHELL_PT_slats")
+    assert "gridshell.extract_slats" in slats.ops() and "gridshell.export_web" in slats.ops()
+
+
+def test_edited_topology_is_flagged_in_the_panel():
+    web = build(curve=make_curve(), kind="GGG")
+    web.data.vertices.add(2)
+    assert "topology edited" in " ".join(draw("GRIDSHELL_PT_web").texts())
+
+
+def test_presets_menu_lists_saved_presets():
+    configure(kind="AAG", rows=9)
+    assert bpy.ops.gridshell.preset_add(name="Tall AAG") == {"FINISHED"}
+    layout = RecordingLayout()
+    bpy.types.GRIDSHELL_MT_presets.draw(types.SimpleNamespace(layout=layout), bpy.context)
+    assert ("operator", "gridshell.load_design", "Tall_AAG") in layout.calls

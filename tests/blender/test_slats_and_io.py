@@ -1,0 +1,162 @@
+"""Extract Slats, Import/Export Web OBJ, design files."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import bpy
+
+from gs_helpers import ARC, attribute, build, check_consistent, configure, coords, datablock_counts, \
+    make_curve, solver, stored_P, web_array
+
+
+def islands(me):
+    """Connected face sets of a mesh (by shared vertices)."""
+    parent = list(range(len(me.vertices)))
+
+    def find(i):
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    for e in me.edges:
+        a, b = find(e.vertices[0]), find(e.vertices[1])
+        parent[a] = b
+    return [find(p.vertices[0]) for p in me.polygons]
+
+
+@pytest.mark.parametrize("every", [1, 2])
+def test_extract_slats(every):
+    web = build(curve=make_curve(), kind="AAG", rows=8, cols=16)
+    P = stored_P(web)
+    assert bpy.ops.gridshell.extract_slats(every=every, width=0.05) == {"FINISHED"}
+    coll = bpy.data.collections["Arc Web Slats"]
+    objs = {o["gridshell_family"]: o for o in coll.objects}
+    assert set(objs) == {"V", "U", "W"}
+    ref = solver().slats.extract_slats(P, "AAG", every=every, width=0.05)
+    for fam, obj in objs.items():
+        me = obj.data
+        assert obj.name == f"Arc Web Slats {fam}"
+        slat = attribute(me, "gridshell_slat").astype(int)
+        assert len(slat) == len(me.polygons)
+        k = len(ref[fam])
+        assert sorted(set(slat.tolist())) == list(range(k))
+        # each slat is one connected ribbon, and different slats are separate
+        isl = np.array(islands(me))
+        for i in range(k):
+            assert len(set(isl[slat == i])) == 1
+        assert len(set(isl.tolist())) == k
+        lengths = np.array(obj["gridshell_slat_lengths"].to_list())
+        assert np.allclose(lengths, [s.length for s in ref[fam]])
+        assert obj["gridshell_slat_ids"].split() == [s.id for s in ref[fam]]
+        verts = np.concatenate([s.vertices for s in ref[fam]])
+        assert np.abs(coords(obj) - verts).max() < 1e-5
+    # the web itself is untouched
+    assert np.array_equal(stored_P(web), P)
+    assert bpy.context.active_object == web
+
+
+def test_extract_slats_again_replaces_our_slats_only():
+    web = build(curve=make_curve(), kind="GGG")
+    bpy.ops.gridshell.extract_slats(width=0.03)
+    coll = bpy.data.collections["Arc Web Slats"]
+    mine = bpy.data.objects.new("Mine", None)
+    coll.objects.link(mine)
+    bpy.context.view_layer.objects.active = web
+    bpy.ops.gridshell.extract_slats(width=0.03, thickness=0.01)
+    names = sorted(o.name for o in coll.objects)
+    assert names == ["Arc Web Slats U", "Arc Web Slats V", "Arc Web Slats W", "Mine"]
+    solid = bpy.data.objects["Arc Web Slats V"].data
+    assert len(solid.vertices) == 4 * 12 * 4  # 4 inner rows x 12 inner vertices x 4 corners
+
+
+def test_extract_slats_bad_width_creates_nothing():
+    build(curve=make_curve(), kind="GGG", rows=3)  # one inner row only: too small
+    before = datablock_counts()
+    with pytest.raises(RuntimeError, match="too few inner vertices"):
+        bpy.ops.gridshell.extract_slats(width=0.03)
+    assert datablock_counts() == before
+
+
+def test_export_is_the_solvers_writer_bit_for_bit(tmp_path):
+    web = build(curve=make_curve(), kind="AGG")
+    out = tmp_path / "out.obj"
+    assert bpy.ops.gridshell.export_web(filepath=str(out)) == {"FINISHED"}
+    ref = tmp_path / "ref.obj"
+    solver().objio.write_web_obj(str(ref), stored_P(web), "AGG")
+    assert out.read_bytes() == ref.read_bytes()
+
+
+def test_import_export_round_trip(tmp_path):
+    S = solver()
+    P = S.design.run({"kind": "AAG", "curve": np.array(ARC), "cols": 12, "rows": 5})[0].P
+    src = tmp_path / "AAG web.obj"
+    S.objio.write_web_obj(str(src), P, "AAG")
+    assert bpy.ops.gridshell.import_web(filepath=str(src)) == {"FINISHED"}
+    web = bpy.context.active_object
+    assert web.name == "AAG web" and web.gridshell.kind == "AAG"
+    check_consistent(web, 5, 12)
+    assert np.array_equal(stored_P(web), P)
+    assert np.abs(web_array(web) - P).max() < 1e-6
+    out = tmp_path / "again.obj"
+    assert bpy.ops.gridshell.export_web(filepath=str(out)) == {"FINISHED"}
+    assert out.read_bytes() == src.read_bytes()
+    # and an imported web continues like any other
+    assert bpy.ops.gridshell.propagate(rows=1) == {"FINISHED"}
+    check_consistent(web, 6, 12)
+
+
+def test_import_headerless_file_needs_cols_and_kind(tmp_path):
+    S = solver()
+    P = S.design.run({"kind": "GGG", "curve": np.array(ARC), "cols": 10, "rows": 4})[0].P
+    f = tmp_path / "plain.obj"
+    f.write_text("# 40 vertices\n" + "".join(f"v {x!r} {y!r} {z!r}\n" for x, y, z in P.reshape(-1, 3).tolist()))
+    before = datablock_counts()
+    with pytest.raises(RuntimeError, match="--cols|row length"):
+        bpy.ops.gridshell.import_web(filepath=str(f))
+    with pytest.raises(RuntimeError, match="which kind"):
+        bpy.ops.gridshell.import_web(filepath=str(f), cols=10)
+    assert datablock_counts() == before
+    assert bpy.ops.gridshell.import_web(filepath=str(f), cols=10, kind="GGG") == {"FINISHED"}
+    assert np.array_equal(stored_P(bpy.context.active_object), P)
+
+
+def test_import_missing_file(tmp_path):
+    before = datablock_counts()
+    with pytest.raises(RuntimeError, match="not found"):
+        bpy.ops.gridshell.import_web(filepath=str(tmp_path / "nope.obj"))
+    assert datablock_counts() == before
+
+
+def test_file_menu_entries():
+    import sys
+    from gs_helpers import MODULE
+    ops = sys.modules[f"{MODULE}.operators"]
+    for menu, func in ops.MENUS:
+        assert func in getattr(bpy.types, menu)._dyn_ui_initialize()
+
+
+def test_design_file_round_trip_and_cli_keys(tmp_path):
+    configure(kind="AAG", rows=9, cols=20, iterations=7, tolerance=1e-6, lambda_fair=0.002,
+              flip_side=True, width_start=0.8, tilt_end=5.0)
+    path = tmp_path / "design.json"
+    assert bpy.ops.gridshell.save_design(filepath=str(path)) == {"FINISHED"}
+    d = json.loads(path.read_text())
+    assert d["kind"] == "AAG" and d["rows"] == 9 and d["flip-side"] is True
+    assert d["lambda-fair"] == pytest.approx(0.002) and "lambda-appro" not in d
+    S = solver()
+    S.design.normalize({**d, "curve": np.zeros((5, 3))})  # the command line accepts it
+    bpy.ops.wm.read_homefile(use_empty=True)
+    gs = bpy.context.scene.gridshell
+    assert gs.kind == "GGG"
+    assert bpy.ops.gridshell.load_design(filepath=str(path)) == {"FINISHED"}
+    assert (gs.kind, gs.rows, gs.cols, gs.iterations) == ("AAG", 9, 20, 7)
+    assert gs.lambda_fair == pytest.approx(0.002) and gs.lambda_appro == pytest.approx(1.0)
+    assert gs.flip_side and gs.width_start == pytest.approx(0.8) and gs.tilt_end == pytest.approx(5.0)
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"kind": "GGG", "colour": 3}')
+    with pytest.raises(RuntimeError, match="unknown design key"):
+        bpy.ops.gridshell.load_design(filepath=str(bad))
