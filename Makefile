@@ -1,5 +1,6 @@
 # Gridshell Webs: environments, packaging and tests.
 #
+#   make demo      the three example webs, slats, reports and a render in demo/out/
 #   make test      set everything up, build the zip, run the solver and Blender suites
 #   make extension dist/gridshell_webs-<version>-linux-x64.zip (what the tests install)
 #   make release   one zip per platform (linux-x64, windows-x64, macos-arm64, macos-x64)
@@ -200,8 +201,10 @@ rc=0; GRIDSHELL_ZIP=$(abspath $(ZIP)) $(1)/bin/python -m pytest tests/blender $(
 if [ $$rc = 5 ]; then echo "tests/blender ($(1)): FAILED: pytest collected no tests" >&2; exit 1; fi; exit $$rc
 endef
 
-demo:
-	@echo "demo: not implemented yet"; exit 1
+# The three example webs, their slats, OBJ + JSON reports, a .blend and a
+# Cycles render in demo/out/ (docs/demo.png, the README's picture, is a copy).
+demo: sysdeps venv venv-bpy42 wheels extension
+	GRIDSHELL_ZIP=$(abspath $(ZIP)) .venv-bpy42/bin/python demo/make_demo.py --out demo/out
 
 clean:
 	rm -rf dist build .pytest_cache tests/.pytest_cache

@@ -1,0 +1,378 @@
+"""python -m solver: the command line scripts depend on (issue 2, "Command line").
+
+Runs the module as a subprocess from the repository root with this
+interpreter. Checks the outputs and their format, --config and overrides,
+--quiet, evaluate on the reference files, and that every bad input the issue
+lists exits with code 2, one line on stderr, no traceback and no file.
+"""
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from solver import objio
+
+ROOT = Path(__file__).resolve().parents[2]
+DATA = Path(os.environ.get("GRIDSHELL_REFERENCE_DATA", ROOT.parent / "shared" / "data"))
+
+JSON_KEYS = {"kind", "rows", "cols", "vertices", "E_c", "E_fair_per_vertex", "bbd", "angle_deg",
+             "diagonal", "reversed", "converged", "iterations", "seconds", "weights", "history"}
+EVAL_KEYS = {"kind", "rows", "cols", "vertices", "E_c", "E_fair_per_vertex", "bbd", "angle_deg",
+             "diagonal"}
+
+
+def ref(name):
+    p = DATA / name
+    if not p.is_file():
+        pytest.skip(f"reference data {p} not found (set GRIDSHELL_REFERENCE_DATA)")
+    return str(p)
+
+
+def solver(*args, timeout=120):
+    env = dict(os.environ, OPENBLAS_NUM_THREADS="1")
+    return subprocess.run([sys.executable, "-m", "solver", *map(str, args)], cwd=ROOT,
+                          capture_output=True, text=True, timeout=timeout, env=env)
+
+
+def last_json(stdout):
+    lines = [l for l in stdout.splitlines() if l.strip()]
+    assert lines, "no output on stdout"
+    obj = json.loads(lines[-1])
+    assert isinstance(obj, dict)
+    return obj
+
+
+def check_angle_deg(a):
+    assert set(a) == {"V", "U", "W"}
+    for f in "VUW":
+        assert set(a[f]) == {"max", "mean"}
+        assert 0 <= a[f]["mean"] <= a[f]["max"] < 90
+
+
+def write_curve(path, X):
+    with open(path, "w") as fh:
+        for p in X:
+            fh.write("v %r %r %r\n" % tuple(float(t) for t in p))
+
+
+# --------------------------------------------------------------------------- design
+
+
+@pytest.fixture(scope="module")
+def ggg_run(tmp_path_factory):
+    d = tmp_path_factory.mktemp("cli")
+    out, rep = d / "W.obj", d / "R.json"
+    p = solver("design", "--kind", "GGG", "--curve", ref("curve5.obj"), "--rows", 6,
+               "--out", out, "--report", rep, "--json")
+    return p, out, rep
+
+
+def test_design_writes_web_report_and_json(ggg_run):
+    p, out, rep = ggg_run
+    assert p.returncode == 0, p.stderr
+    assert out.is_file() and rep.is_file()
+    j = last_json(p.stdout)
+    assert JSON_KEYS <= set(j)
+    r = json.loads(rep.read_text())
+    assert JSON_KEYS <= set(r) and "design" in r
+    assert r["E_c"] == j["E_c"] and r["iterations"] == j["iterations"]
+    assert j["kind"] == "GGG" and j["rows"] == 6 and j["cols"] == 36 and j["vertices"] == 216
+    check_angle_deg(j["angle_deg"])
+    assert j["diagonal"] == "main" and j["reversed"] is False
+    assert isinstance(j["converged"], bool) and j["converged"] == (j["E_c"] <= 1e-5)
+    assert j["iterations"] == len(j["history"]) > 0
+    assert set(j["seconds"]) >= {"propagation", "optimization", "total"}
+    assert all(isinstance(v, (int, float)) and v >= 0 for v in j["seconds"].values())
+    assert j["weights"]["lambda_fair"] == 1e-4 and j["weights"]["lambda_appro"] == 1.0
+    assert j["weights"]["lambda_guide"] == 0.1
+    assert j["E_c"] <= 1e-5 and j["E_fair_per_vertex"] <= 1e-4
+    for h in j["history"]:
+        assert {"E_c", "damping"} <= set(h)
+    # the JSON goes only to the last line; progress goes to stderr
+    assert p.stderr.strip()
+
+
+def test_written_obj_format(ggg_run):
+    p, out, _ = ggg_run
+    lines = out.read_text().splitlines()
+    assert lines[0].split() == ["#", "gridshell-web", "kind=GGG", "rows=6", "cols=36"]
+    v = [l for l in lines if l.startswith("v ")]
+    f = [l for l in lines if l.startswith("f ")]
+    assert len(v) == 216 and len(f) == 5 * 35
+    # 1-based quads (rn+c, rn+c+1, (r+1)n+c+1, (r+1)n+c), row-major
+    n = 36
+    assert f[0].split()[1:] == ["1", "2", str(n + 2), str(n + 1)]
+    r, c = 4, 34
+    i = r * n + c + 1
+    assert f[r * 35 + c].split()[1:] == [str(i), str(i + 1), str(i + n + 1), str(i + n)]
+    # full precision: more than the 6 decimals of %f
+    assert max(len(t.split(".")[-1]) for t in v[0].split()[1:]) > 8
+
+
+def test_report_equals_evaluate_of_written_obj(ggg_run):
+    p, out, rep = ggg_run
+    r = json.loads(rep.read_text())
+    e = solver("evaluate", out, "--json")
+    assert e.returncode == 0, e.stderr
+    j = last_json(e.stdout)
+    assert EVAL_KEYS <= set(j)
+    assert j["kind"] == "GGG"  # from the header
+    assert j["diagonal"] == "main"
+    assert j["E_c"] == pytest.approx(r["E_c"], rel=1e-2)
+    assert j["E_fair_per_vertex"] == pytest.approx(r["E_fair_per_vertex"], rel=1e-2)
+    assert j["bbd"] == pytest.approx(r["bbd"], rel=1e-9)
+
+
+def test_design_record_repeats_the_run(ggg_run, tmp_path):
+    """The report's design is a --config that repeats the run."""
+    _, out, rep = ggg_run
+    r = json.loads(rep.read_text())
+    d = r["design"]
+    assert d["kind"] == "GGG" and d["rows"] == 6 and d["curve"] == ref("curve5.obj")
+    cfg = tmp_path / "D.json"
+    d = dict(d, out=str(tmp_path / "W2.obj"), report=None)
+    cfg.write_text(json.dumps(d))
+    p = solver("design", "--config", cfg, "--json", "--quiet")
+    assert p.returncode == 0, p.stderr
+    assert last_json(p.stdout)["E_c"] == pytest.approx(r["E_c"], rel=1e-9)
+    A, _ = objio.read_web_obj(out)
+    B, _ = objio.read_web_obj(tmp_path / "W2.obj")
+    np.testing.assert_allclose(A, B, rtol=0, atol=1e-12)
+
+
+def test_config_file_and_flag_override(tmp_path):
+    cfg = tmp_path / "design.json"
+    cfg.write_text(json.dumps({"kind": "GGG", "curve": ref("curve5.obj"), "rows": 8,
+                               "lambda-fair": 2e-4, "iterations": 3, "optimize-every": 2,
+                               "out": str(tmp_path / "cfg.obj")}))
+    out = tmp_path / "flag.obj"
+    p = solver("design", "--config", cfg, "--rows", 5, "--lambda-fair", 3e-4, "--out", out,
+               "--json", "--quiet")
+    assert p.returncode == 0, p.stderr
+    j = last_json(p.stdout)
+    assert j["rows"] == 5  # flag beats the file
+    assert j["weights"]["lambda_fair"] == 3e-4
+    assert out.is_file() and not (tmp_path / "cfg.obj").exists()
+    # the file's other keys were used
+    # a cap of 3 per round, growing 3 rows optimizing every 2: rounds after rows 4, 5, then the polish
+    assert j["iterations"] <= 3 * (2 + 4)
+    assert all(h.get("rows", 5) in (4, 5) for h in j["history"])
+    assert objio.read_web_obj(out)[0].shape == (5, 36, 3)
+
+
+def test_config_with_unknown_key_is_bad_input(tmp_path):
+    cfg = tmp_path / "design.json"
+    cfg.write_text(json.dumps({"kind": "GGG", "curve": ref("curve5.obj"), "rows": 4,
+                               "lamda-fair": 1e-4}))
+    out = tmp_path / "W.obj"
+    p = solver("design", "--config", cfg, "--out", out)
+    assert_bad_input(p, out)
+    assert "lamda-fair" in p.stderr
+
+
+def test_quiet_prints_nothing_on_stderr(tmp_path):
+    out = tmp_path / "W.obj"
+    p = solver("design", "--kind", "AAG", "--curve", ref("curve5.obj"), "--rows", 4,
+               "--out", out, "--quiet", "--json")
+    assert p.returncode == 0, p.stderr
+    assert p.stderr == ""
+    assert last_json(p.stdout)["kind"] == "AAG"
+    assert out.is_file()
+
+
+def test_design_agg_with_guide_reports_reversed(tmp_path):
+    out = tmp_path / "W.obj"
+    p = solver("design", "--kind", "AGG", "--curve", ref("curve5.obj"), "--guide",
+               ref("guideCurve.obj"), "--rows", 5, "--out", out, "--json", "--quiet")
+    assert p.returncode == 0, p.stderr
+    j = last_json(p.stdout)
+    assert j["reversed"] is True and j["kind"] == "AGG"
+    assert out.read_text().splitlines()[0].split()[2] == "kind=AGG"
+
+
+# --------------------------------------------------------------------------- evaluate
+
+
+def test_evaluate_ggg_reference():
+    p = solver("evaluate", ref("GGG.obj"), "--cols", 36, "--kind", "GGG", "--json")
+    assert p.returncode == 0, p.stderr
+    j = last_json(p.stdout)
+    assert EVAL_KEYS <= set(j)
+    assert j["rows"] == 42 and j["cols"] == 36 and j["vertices"] == 1512
+    assert j["diagonal"] == "main"
+    assert j["E_fair_per_vertex"] == pytest.approx(4.4158e-5, rel=1e-3)
+    assert 1.5e-7 <= j["E_c"] <= 6e-7
+    assert j["bbd"] == pytest.approx(4.182051, rel=1e-5)
+    check_angle_deg(j["angle_deg"])
+    # human-readable form too
+    q = solver("evaluate", ref("GGG.obj"), "--cols", 36, "--kind", "GGG")
+    assert q.returncode == 0 and "E_c" in q.stdout and "main" in q.stdout
+
+
+def test_evaluate_agg_strip():
+    p = solver("evaluate", ref("AGG.obj"), "--cols", 36, "--kind", "AGG", "--json")
+    assert p.returncode == 0, p.stderr
+    j = last_json(p.stdout)
+    assert j["rows"] == 2 and j["cols"] == 36 and j["E_c"] == 0
+    assert j["E_fair_per_vertex"] == pytest.approx(1.7278e-5, rel=1e-3)
+
+
+def test_evaluate_aag_mirrored(tmp_path):
+    P, _ = objio.read_web_obj(ref("AAG.obj"), cols=36)
+    f = tmp_path / "M.obj"
+    objio.write_web_obj(f, P[:, ::-1], "AAG")
+    p = solver("evaluate", f, "--json")
+    assert p.returncode == 0, p.stderr
+    j = last_json(p.stdout)
+    assert j["diagonal"] == "mirrored"
+    assert 2.5e-5 <= j["E_c"] <= 1e-4  # the paper's AAG web: about 5e-5
+
+
+def test_evaluate_without_kind_is_bad_input():
+    p = solver("evaluate", ref("AGG.obj"), "--cols", 36)
+    assert_bad_input(p)
+
+
+def test_evaluate_kind_mismatch_is_bad_input(ggg_run):
+    _, out, _ = ggg_run
+    p = solver("evaluate", out, "--kind", "AAG")
+    assert_bad_input(p)
+
+
+# --------------------------------------------------------------------------- bad input
+
+
+def assert_bad_input(p, *outputs):
+    assert p.returncode == 2, (p.returncode, p.stdout, p.stderr)
+    lines = p.stderr.splitlines()
+    assert len(lines) == 1, p.stderr
+    assert "Traceback" not in p.stderr
+    assert len(lines[0]) > 10
+    for f in outputs:
+        assert not Path(f).exists(), f"{f} was written"
+
+
+@pytest.fixture(scope="module")
+def bad(tmp_path_factory):
+    d = tmp_path_factory.mktemp("bad")
+    C = objio.read_curve_obj(ref("curve5.obj"))
+    G = objio.read_curve_obj(ref("guideCurve.obj"))
+    write_curve(d / "three.obj", C[:3])
+    write_curve(d / "repeat.obj", np.insert(C, 10, C[10], axis=0))
+    t = np.linspace(0, 1, 12)
+    write_curve(d / "straight.obj", np.stack([t, 2 * t, -t], axis=1))
+    a = np.linspace(0, 2 * np.pi, 20)
+    write_curve(d / "cyclic.obj", np.stack([np.cos(a), np.sin(a), 0.1 * np.sin(a)], axis=1))
+    x = np.linspace(-1, 1, 30)
+    write_curve(d / "sshape.obj", np.stack([x, 0.3 * np.sin(np.pi * x), 0 * x], axis=1))
+    # a guide from curve5's first point, along guideCurve's chord, with an S bend
+    s = np.linspace(0, 1, 13)
+    ch = G[-1] - G[0]
+    perp = np.cross(ch, [0.0, 0.0, 1.0])
+    perp /= np.linalg.norm(perp)
+    write_curve(d / "guide_s.obj", G[0] + s[:, None] * ch + 0.15 * np.sin(2 * np.pi * s)[:, None] * perp)
+    write_curve(d / "guide_off.obj", G + np.array([0.3, 0.0, 0.0]))
+    lines = Path(ref("curve5.obj")).read_text().splitlines()
+    k = [i for i, l in enumerate(lines) if l.startswith("v ")][5]
+    lines[k] = "v nan 0.1 0.2"
+    (d / "nan.obj").write_text("\n".join(lines) + "\n")
+    W = Path(ref("GGG.obj")).read_text().splitlines()
+    v = [l for l in W if l.startswith("v ")]
+    (d / "short.obj").write_text("# gridshell-web kind=GGG rows=42 cols=36\n" + "\n".join(v[:-1]) + "\n")
+    v2 = list(v)
+    v2[100] = "v 0.1 inf 0.3"
+    (d / "webnan.obj").write_text("\n".join(v2) + "\n")
+    return d
+
+
+CURVE5 = "<curve5>"
+GUIDE = "<guide>"
+GGGOBJ = "<GGG.obj>"
+
+#: case -> (arguments, words the one-line message must contain, lower case)
+BAD_DESIGN = {
+    "fewer than 4 points": (["--kind", "GGG", "--curve", "three.obj", "--rows", 4], ["3 points"]),
+    "repeated points": (["--kind", "GGG", "--curve", "repeat.obj", "--rows", 4], ["repeat", "10"]),
+    "straight curve": (["--kind", "GGG", "--curve", "straight.obj", "--rows", 4], ["straight"]),
+    "cyclic curve": (["--kind", "GGG", "--curve", "cyclic.obj", "--rows", 4], ["closed"]),
+    "AAG inflection": (["--kind", "AAG", "--curve", "sshape.obj", "--rows", 4], ["inflection", "vertex"]),
+    "guide inflection": (["--kind", "AGG", "--curve", CURVE5, "--guide", "guide_s.obj", "--rows", 4],
+                         ["guide", "inflection"]),
+    "guide off V_0": (["--kind", "AGG", "--curve", CURVE5, "--guide", "guide_off.obj", "--rows", 4],
+                      ["guide", "end"]),
+    "guide for GGG off V_0": (["--kind", "GGG", "--curve", CURVE5, "--guide", "guide_off.obj",
+                               "--rows", 4], ["guide", "end"]),
+    "guide for AAG": (["--kind", "AAG", "--curve", CURVE5, "--guide", GUIDE, "--rows", 4],
+                      ["guide", "aag"]),
+    "NaN in curve": (["--kind", "GGG", "--curve", "nan.obj", "--rows", 4], ["nan", "vertex 5"]),
+    "inf in web": (["--kind", "GGG", "--web", "webnan.obj", "--cols", 36, "--rows", 42],
+                   ["infinite", "vertex 100"]),
+    "missing file": (["--kind", "GGG", "--curve", "missing.obj", "--rows", 4], ["missing.obj"]),
+    "missing guide": (["--kind", "AGG", "--curve", CURVE5, "--guide", "missing.obj", "--rows", 4],
+                      ["missing.obj"]),
+    "count not rows x cols": (["--kind", "GGG", "--web", GGGOBJ, "--cols", 37, "--rows", 42],
+                              ["1512", "37"]),
+    "header count mismatch": (["--kind", "GGG", "--web", "short.obj", "--rows", 42],
+                              ["1511", "42", "36"]),
+    "fewer rows than input": (["--kind", "GGG", "--web", GGGOBJ, "--cols", 36, "--rows", 40],
+                              ["40", "42"]),
+    "unknown kind": (["--kind", "XYZ", "--curve", CURVE5, "--rows", 4], ["kind"]),
+    "no rows": (["--kind", "GGG", "--curve", CURVE5], ["rows"]),
+}
+
+
+def resolve(args, d):
+    out = []
+    for a in args:
+        if a == CURVE5:
+            a = ref("curve5.obj")
+        elif a == GUIDE:
+            a = ref("guideCurve.obj")
+        elif a == GGGOBJ:
+            a = ref("GGG.obj")
+        elif isinstance(a, str) and a.endswith(".obj"):
+            a = str(d / a)
+        out.append(a)
+    return out
+
+
+@pytest.mark.parametrize("case", list(BAD_DESIGN))
+def test_design_bad_input(case, bad):
+    args, words = BAD_DESIGN[case]
+    out, rep = bad / f"out-{case}.obj", bad / f"out-{case}.json"
+    p = solver("design", *resolve(args, bad), "--out", out, "--report", rep, "--json")
+    assert_bad_input(p, out, rep)
+    assert not [f.name for f in bad.iterdir() if f.name.startswith(f"out-{case}")]  # no temp files
+    assert p.stdout.strip() == ""
+    msg = p.stderr.lower()
+    for w in words:
+        assert w in msg, (w, p.stderr)
+
+
+def test_curve5_is_not_flagged_for_aag(tmp_path):
+    """The inflection check must not flag curve5 (issue 2)."""
+    out = tmp_path / "W.obj"
+    p = solver("design", "--kind", "AAG", "--curve", ref("curve5.obj"), "--rows", 3,
+               "--iterations", 0, "--out", out, "--quiet")
+    assert p.returncode == 0, p.stderr
+    assert out.is_file()
+
+
+@pytest.mark.parametrize("case", ["missing", "count", "header", "nan"])
+def test_evaluate_bad_input(case, bad):
+    args = {"missing": [bad / "missing.obj", "--kind", "GGG"],
+            "count": [ref("GGG.obj"), "--cols", 37, "--kind", "GGG"],
+            "header": [bad / "short.obj"],
+            "nan": [bad / "webnan.obj", "--cols", 36, "--kind", "GGG"]}[case]
+    p = solver("evaluate", *args, "--json")
+    assert_bad_input(p)
+    assert p.stdout.strip() == ""
+
+
+def test_no_out_is_bad_input():
+    p = solver("design", "--kind", "GGG", "--curve", ref("curve5.obj"), "--rows", 4)
+    assert_bad_input(p)

@@ -1,0 +1,304 @@
+"""solver.design: a whole run from a curve, two curves or a web to a report.
+
+Checks against the spec (issue 2, "First strips, propagation, guide curves"
+and "Command line"): modest designs from curve5 for every kind reach the
+accuracy targets, the report agrees with evaluate, the guide reverses V_0,
+--rows semantics, design validation, two-curve input, the full design in
+the report, and unit independence.
+"""
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from solver import design as DS
+from solver import energy as EN
+from solver import objio
+from solver import web as W
+from solver.errors import InputError
+
+ROOT = Path(__file__).resolve().parents[2]
+DATA = Path(os.environ.get("GRIDSHELL_REFERENCE_DATA", ROOT.parent / "shared" / "data"))
+
+ROWS = 10
+
+
+def ref(name):
+    p = DATA / name
+    if not p.is_file():
+        pytest.skip(f"reference data {p} not found (set GRIDSHELL_REFERENCE_DATA)")
+    return str(p)
+
+
+def curve5():
+    return objio.read_curve_obj(ref("curve5.obj"))
+
+
+def dist_to_polyline(p, G):
+    a, d = G[:-1], np.diff(G, axis=0)
+    t = np.clip(np.einsum("psj,sj->ps", p[:, None] - a[None], d) / np.einsum("sj,sj->s", d, d), 0, 1)
+    foot = a[None] + t[..., None] * d[None]
+    return np.linalg.norm(p[:, None] - foot, axis=2).min(axis=1)
+
+
+REPORT_KEYS = {"kind", "rows", "cols", "vertices", "E_c", "E_fair_per_vertex", "bbd", "angle_deg",
+               "diagonal", "reversed", "converged", "iterations", "seconds", "weights", "history",
+               "design"}
+
+
+_cache = {}
+
+
+def designed(kind):
+    """One 10-row design per kind from curve5 (AGG with guideCurve.obj), shared by tests."""
+    if kind not in _cache:
+        d = {"kind": kind, "curve": ref("curve5.obj"), "rows": ROWS}
+        if kind == "AGG":
+            d["guide"] = ref("guideCurve.obj")
+        _cache[kind] = DS.run(d)
+    return _cache[kind]
+
+
+@pytest.mark.parametrize("kind", ["GGG", "AAG", "AGG"])
+def test_design_from_curve5(kind):
+    s, rep = designed(kind)
+    P = s.P
+    assert P.shape == (ROWS, 36, 3)
+    assert np.isfinite(P).all()
+    ev = EN.evaluate(P, kind)
+    assert ev.E_c <= 1e-5
+    assert ev.E_fair_per_vertex <= 1e-4
+    assert rep["E_c"] == pytest.approx(ev.E_c, rel=1e-2)
+    assert rep["E_fair_per_vertex"] == pytest.approx(ev.E_fair_per_vertex, rel=1e-2)
+    assert REPORT_KEYS <= set(rep)
+    assert rep["kind"] == kind and rep["rows"] == ROWS and rep["cols"] == 36
+    assert rep["vertices"] == ROWS * 36
+    assert rep["converged"] == (rep["E_c"] <= 1e-5)
+    assert rep["iterations"] > 0 and rep["iterations"] == len(rep["history"])
+    assert set(rep["seconds"]) >= {"propagation", "optimization", "total"}
+    assert rep["seconds"]["total"] >= rep["seconds"]["optimization"] >= 0
+    assert rep["bbd"] == pytest.approx(W.bbd(P), rel=1e-12)
+    # no blow-up in size: the web stays of the order of the curve
+    assert rep["bbd"] < 5 * W.bbd(curve5())
+    # row 0 still approximates V_0 (reversed if the report says so)
+    C = curve5()
+    row0 = P[0][::-1] if rep["reversed"] else P[0]
+    assert np.linalg.norm(row0 - C, axis=1).max() < 0.05 * W.reference_length(C)
+    # the web is on the main diagonal: the diagonal test agrees
+    assert EN.evaluate(P, kind, "auto").diagonal == "main"
+
+
+def test_agg_guide_reverses_and_steers():
+    """guideCurve.obj starts at curve5's first point and leans inward, so V_0
+    is reversed (issue 2) and the guide steers the column at V_0's (new)
+    last end."""
+    s, rep = designed("AGG")
+    assert rep["reversed"] is True
+    C = curve5()
+    G = objio.read_curve_obj(ref("guideCurve.obj"))
+    L = W.reference_length(C)
+    np.testing.assert_allclose(s.P[0, -1], C[0], atol=0.05 * L)
+    col = s.P[:, -1]
+    assert dist_to_polyline(col, G).max() < 0.05 * L
+    # the other boundary column is not on the guide
+    assert dist_to_polyline(s.P[1:, 0], G).min() > 1.0 * L
+
+
+@pytest.mark.parametrize("kind", ["GGG", "AAG"])
+def test_no_guide_no_reversal(kind):
+    _, rep = designed(kind)
+    assert rep["reversed"] is False
+
+
+def test_rows_equal_to_input_only_optimizes():
+    P, _ = objio.read_web_obj(ref("GGG.obj"), cols=36)
+    P = P[:8].copy()
+    e0 = EN.evaluate(P, "GGG").E_c
+    s, rep = DS.run({"kind": "GGG", "web": P, "rows": 8, "iterations": 5, "tolerance": 0})
+    assert s.P.shape == (8, 36, 3)
+    assert rep["seconds"]["propagation"] == 0.0
+    # every polish round is capped by --iterations (4 rounds at most)
+    assert 0 < rep["iterations"] <= 5 * (DS.POLISH_ROUNDS + 1)
+    assert all(h.get("rows", 8) == 8 for h in rep["history"])
+    assert rep["E_c"] <= 0.5 * e0
+    assert rep["converged"] is False  # tolerance 0
+    assert rep["approximate"] == "strip"  # the default for web input
+    np.testing.assert_allclose(s.P[:2], P[:2], atol=0.05 * W.reference_length(P[0]))
+
+
+def test_polish_rule_auto_is_lm_and_gn_can_be_forced():
+    """--optimizer auto polishes a finished web with LM (adaptive damping,
+    only accepted steps lowering the energy); 'gn' keeps the fixed damping."""
+    P, _ = objio.read_web_obj(ref("AAG.obj"), cols=36)
+    P = P[:6].copy()
+    d = {"kind": "AAG", "web": P, "rows": 6, "iterations": 4, "tolerance": 0}
+    _, lm = DS.run(d)
+    _, gn = DS.run(dict(d, optimizer="gn"))
+    damp_lm = [h["damping"] for h in lm["history"]]
+    damp_gn = [h["damping"] for h in gn["history"]]
+    assert len(set(damp_lm)) > 1
+    assert len(set(damp_gn)) == 1
+    assert lm["E_c"] < EN.evaluate(P, "AAG").E_c
+
+
+def test_zero_iterations_propagates_only():
+    s, rep = DS.run({"kind": "GGG", "curve": ref("curve5.obj"), "rows": 4, "iterations": 0})
+    assert s.P.shape == (4, 36, 3) and np.isfinite(s.P).all()
+    assert rep["iterations"] == 0 and rep["history"] == []
+
+
+def test_rows_fewer_than_input_is_an_input_error():
+    P, _ = objio.read_web_obj(ref("GGG.obj"), cols=36)
+    with pytest.raises(InputError) as ei:
+        DS.run({"kind": "GGG", "web": P[:6].copy(), "rows": 5})
+    assert "\n" not in str(ei.value) and "5" in str(ei.value)
+    with pytest.raises(InputError):
+        DS.run({"kind": "GGG", "curve": ref("curve5.obj"), "rows": 1})
+
+
+BAD_DESIGNS = [
+    ({"kind": "GGG", "curve": "c.obj", "rows": 5, "colour": "red"}, "colour"),
+    ({"kind": "XYZ", "curve": "c.obj", "rows": 5}, "kind"),
+    ({"curve": "c.obj", "rows": 5}, "kind"),
+    ({"kind": "GGG", "curve": "c.obj"}, "rows"),
+    ({"kind": "GGG", "curve": "c.obj", "rows": "many"}, "rows"),
+    ({"kind": "GGG", "curve": "c.obj", "rows": -3}, "rows"),
+    ({"kind": "GGG", "curve": "c.obj", "rows": 5, "cols": 3}, "cols"),
+    ({"kind": "GGG", "curve": "c.obj", "rows": 5, "tolerance": "tiny"}, "tolerance"),
+    ({"kind": "GGG", "curve": "c.obj", "rows": 5, "tolerance": float("nan")}, "tolerance"),
+    ({"kind": "GGG", "curve": "c.obj", "rows": 5, "lambda-fair": -1e-4}, "lambda-fair"),
+    ({"kind": "GGG", "curve": "c.obj", "rows": 5, "diagonal": "sideways"}, "diagonal"),
+    ({"kind": "GGG", "curve": "c.obj", "rows": 5, "optimizer": "adam"}, "optimizer"),
+    ({"kind": "GGG", "curve": "c.obj", "rows": 5, "approximate": "all"}, "approximate"),
+    ({"kind": "GGG", "curve": "c.obj", "rows": 5, "propagation": "magic"}, "propagation"),
+    ({"kind": "GGG", "curve": "c.obj", "web": "w.obj", "rows": 5}, "input"),
+    ({"kind": "GGG", "rows": 5}, "input"),
+    ({"kind": "GGG", "strip": "s.obj", "curve2": "c2.obj", "rows": 5}, "curve2"),
+    ({"kind": "AAG", "curve": "c.obj", "guide": "g.obj", "rows": 5}, "AAG"),
+    ({"kind": "AGG", "curve": "c.obj", "energy": "angle", "rows": 5}, "GGG"),
+]
+
+
+@pytest.mark.parametrize("design,word", BAD_DESIGNS)
+def test_normalize_rejects_bad_designs(design, word):
+    with pytest.raises(InputError) as ei:
+        DS.normalize(design)
+    msg = str(ei.value)
+    assert msg and "\n" not in msg
+    assert word.lower() in msg.lower()
+
+
+def test_normalize_fills_defaults_and_accepts_underscores():
+    d = DS.normalize({"kind": "ggg", "curve": "c.obj", "rows": "7", "lambda_fair": "2e-4",
+                      "flip_side": True})
+    assert d["kind"] == "GGG" and d["rows"] == 7
+    assert d["lambda-fair"] == 2e-4 and d["flip-side"] is True
+    assert set(d) == set(DS.DEFAULTS)
+    assert d["tolerance"] == 1e-5 and d["diagonal"] == "auto" and d["optimizer"] == "auto"
+
+
+def test_report_carries_the_design_and_repeats():
+    s, rep = designed("GGG")
+    des = rep["design"]
+    assert set(DS.DEFAULTS) - {"quiet"} <= set(des)
+    assert des["kind"] == "GGG" and des["rows"] == ROWS
+    assert des["curve"] == ref("curve5.obj")
+    s2, rep2 = DS.run(des)
+    np.testing.assert_allclose(s2.P, s.P, rtol=0, atol=1e-12)
+    assert rep2["E_c"] == pytest.approx(rep["E_c"], rel=1e-9)
+
+
+def binormal_offset(C, dist):
+    e1, e2 = C[1:-1] - C[:-2], C[2:] - C[1:-1]
+    b = np.cross(e1, e2)
+    b /= np.linalg.norm(b, axis=1, keepdims=True)
+    b = np.concatenate([b[:1], b, b[-1:]])
+    return C + dist * b
+
+
+@pytest.mark.parametrize("kind", ["GGG", "AAG"])
+def test_design_from_curve5_and_an_offset_copy(kind):
+    """curve5 and an offset copy (V_1 = V_0 + 0.06 b, b the discrete
+    binormal, about one edge length): an accurate web through both. The
+    designer's V_1 decides the web's fairness, so only a blow-up is ruled
+    out there (the 1e-4 target is checked on the paper's own rows below)."""
+    C = curve5()
+    C2 = binormal_offset(C, 0.06)
+    s, rep = DS.run({"kind": kind, "curve": C, "curve2": C2, "rows": 8})
+    assert s.P.shape == (8, 36, 3) and np.isfinite(s.P).all()
+    ev = EN.evaluate(s.P, kind)
+    assert ev.E_c <= 1e-5
+    assert ev.E_fair_per_vertex <= 5e-4
+    assert rep["E_c"] == pytest.approx(ev.E_c, rel=1e-2)
+    L = W.reference_length(C)
+    assert np.linalg.norm(s.P[0] - C, axis=1).max() < 0.05 * L
+    assert rep["approximate"] == "curve"  # V_0 only, so V_1 may move (issue 2)
+    # the strip is made of the two curves: without optimization, rows 0 and 1
+    # are V_0 and V_1
+    s0, _ = DS.run({"kind": kind, "curve": C, "curve2": C2, "rows": 3, "iterations": 0})
+    np.testing.assert_allclose(s0.P[0], C, atol=1e-12)
+    np.testing.assert_allclose(s0.P[1], C2, atol=1e-12)
+
+
+@pytest.mark.parametrize("kind", ["GGG", "AAG"])
+def test_design_from_the_papers_first_two_rows(kind):
+    """V_0, V_1 = rows 0 and 1 of the paper's web (paper Fig. 21)."""
+    P, _ = objio.read_web_obj(ref(f"{kind}.obj"), cols=36)
+    s, rep = DS.run({"kind": kind, "curve": P[0], "curve2": P[1], "rows": 8})
+    ev = EN.evaluate(s.P, kind)
+    assert ev.E_c <= 1e-5 and ev.E_fair_per_vertex <= 1e-4
+    np.testing.assert_allclose(s.P[0], P[0], atol=0.05 * W.reference_length(P[0]))
+
+
+@pytest.mark.parametrize("kind", ["GGG", "AGG"])
+def test_design_is_scale_invariant(kind):
+    C = curve5()
+    d = {"kind": kind, "rows": 6}
+    if kind == "AGG":
+        G = objio.read_curve_obj(ref("guideCurve.obj"))
+        a = DS.run(dict(d, curve=C, guide=G))
+        b = DS.run(dict(d, curve=1000 * C, guide=1000 * G))
+    else:
+        a = DS.run(dict(d, curve=C))
+        b = DS.run(dict(d, curve=1000 * C))
+    (sa, ra), (sb, rb) = a, b
+    assert rb["E_c"] == pytest.approx(ra["E_c"], rel=0.03)
+    assert rb["E_fair_per_vertex"] == pytest.approx(1e6 * ra["E_fair_per_vertex"], rel=0.03)
+    assert rb["reversed"] == ra["reversed"]
+    np.testing.assert_allclose(sb.P, 1000 * sa.P, rtol=0, atol=1e-3 * W.bbd(sb.P))
+
+
+@pytest.mark.parametrize("approximate", [
+    pytest.param(None, marks=pytest.mark.xfail(strict=True, reason=(
+        "AGG grown from the paper's strip AGG.obj with the default approximation (the "
+        "strip, for --strip input) loses fairness and grows: E_fair/|V| 1.2e-3 and bbd "
+        "3.2 at 10 rows; 2.8e-3, bbd 16.2 and E_c 1.7e-4 at 42 rows (at d275221). "
+        "Approximating V_0 only gives 2.2e-5 and bbd 2.03"))),
+    "curve",
+])
+def test_agg_from_the_papers_strip(approximate):
+    """Issue 2: growth is stable 'from curve5 and from the paper's strips,
+    with no blow-up in size'. AGG.obj is in the mirrored orientation."""
+    P, _ = objio.read_web_obj(ref("AGG.obj"), cols=36)
+    d = {"kind": "AGG", "strip": ref("AGG.obj"), "cols": 36, "diagonal": "mirrored", "rows": 10}
+    if approximate:
+        d["approximate"] = approximate
+    s, rep = DS.run(d)
+    assert s.P.shape == (10, 36, 3) and np.isfinite(s.P).all()
+    np.testing.assert_allclose(s.P[0], P[0, ::-1], atol=0.05 * W.reference_length(P[0]))
+    ev = EN.evaluate(s.P, "AGG")
+    assert ev.E_c <= 1e-5
+    assert ev.bbd <= 1.5 * W.bbd(P)
+    assert ev.E_fair_per_vertex <= 1e-4
+
+
+def test_design_takes_a_web_in_the_mirrored_orientation():
+    """A 3+ row web in the mirrored orientation is detected and converted
+    (diagonal auto) and reported as such."""
+    P, _ = objio.read_web_obj(ref("AAG.obj"), cols=36)
+    Q = W.mirror(P[:6])
+    s, rep = DS.run({"kind": "AAG", "web": Q, "rows": 6, "iterations": 2})
+    assert rep["diagonal"] == "mirrored"
+    assert EN.evaluate(s.P, "AAG", "auto").diagonal == "main"
+    np.testing.assert_allclose(s.P[0], P[0], atol=0.05 * W.reference_length(P[0]))
