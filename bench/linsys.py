@@ -28,9 +28,9 @@ import scipy.sparse as sp  # noqa: E402
 from solver import optimize as O  # noqa: E402
 
 SIZES = [(42, 36), (100, 100), (200, 200)]
-BACKENDS = ["banded", "superlu", "ndsuperlu", "multifrontal", "auto"]
+BACKENDS = ["banded", "compact-banded", "superlu", "ndsuperlu", "multifrontal", "auto"]
 # skip back ends that are hopeless (memory or minutes) at a size
-SKIP = {"banded": lambda m, n: min(m, n) > 120}
+SKIP = {"banded": lambda m, n: min(m, n) > 120, "compact-banded": lambda m, n: min(m, n) > 120}
 
 
 def synthetic_web(m, n):
@@ -52,6 +52,7 @@ def bench_one(m, n, backend, runs):
     t1 = time.perf_counter()
     data, rhs, *_ = s._assemble(s.mu_pos, s.mu_aux)
     t2 = time.perf_counter()
+    x = s.sys.solve(data, rhs)  # warm-up: first-touch allocations
     times = []
     for _ in range(runs):
         t = time.perf_counter()
@@ -90,7 +91,7 @@ def main(argv=None):
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--sizes", default=",".join(f"{m}x{n}" for m, n in SIZES))
     ap.add_argument("--backends", default=",".join(BACKENDS))
-    ap.add_argument("--runs", type=int, default=3)
+    ap.add_argument("--runs", type=int, default=5)
     a = ap.parse_args(argv)
     out = {}
     for sz in a.sizes.split(","):
@@ -99,7 +100,7 @@ def main(argv=None):
         for be in a.backends.split(","):
             if be in SKIP and SKIP[be](m, n):
                 continue
-            runs = a.runs if not (be == "superlu" and m * n > 20000) else 1
+            runs = a.runs if not (be in ("superlu", "ndsuperlu") and m * n > 20000) else 1
             r = bench_one(m, n, be, runs)
             out[sz][be] = r
             if not a.json:

@@ -391,8 +391,21 @@ class Evaluation:
         return d
 
 
-def _evaluate_main(P, kind) -> Evaluation:
+def _check_web(P):
+    from .errors import InputError
+
     P = np.asarray(P, float)
+    if P.ndim != 3 or P.shape[2] != 3:
+        raise InputError(f"a web is an array of shape (rows, cols, 3), not {P.shape}")
+    bad = ~np.isfinite(P).all(axis=2)
+    if bad.any():
+        r, c = map(int, np.argwhere(bad)[0])
+        raise InputError(f"the web has a NaN or infinite coordinate at row {r}, column {c}")
+    return P
+
+
+def _evaluate_main(P, kind) -> Evaluation:
+    P = _check_web(P)
     m, n, _ = P.shape
     lay = layout(kind, m, n)
     X = P.reshape(-1, 3)

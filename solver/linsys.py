@@ -8,13 +8,25 @@ not change between iterations, so the storage, the scatter indices and the
 ordering are computed once, and every iteration assembles straight into the
 final storage with ``np.bincount``.
 
-Two back ends:
+Back ends (:func:`make_system` picks one):
 
 * :class:`BandedSystem`: LAPACK banded Cholesky (``scipy.linalg.cholesky_banded``)
   in grid order along the shorter side, for webs whose band is narrow
-  (a regular grid has bandwidth about 3 (2 min(m, n) + 3)).
+  (a regular grid has bandwidth about 3 (2 min(m, n) + 3)); the fastest while
+  min(m, n) is at most about 64. :class:`CompactBandedSystem` runs the same
+  factorization behind the compact storage below (cheaper assembly).
+* :class:`MultifrontalSystem`: geometric nested dissection of the grid
+  (separators two grid lines wide) and a supernodal multifrontal Cholesky with
+  dense fronts (LAPACK ``potrf``, BLAS ``trsm`` / ``syrk``); all structure is
+  built once, an iteration gathers values into the fronts and factorizes them.
+  The fastest for wide webs (about 6x faster than SuperLU at 200 x 200).
 * :class:`SuperLUSystem`: SuperLU with a symmetric minimum-degree ordering
-  (``MMD_AT_PLUS_A``, no pivoting), for large webs where the band would be wide.
+  (``MMD_AT_PLUS_A``, no pivoting), and :class:`NDSuperLUSystem`, SuperLU on
+  the nested-dissection ordering; kept for comparison and as fallbacks.
+
+The banded and SuperLU back ends keep a dense band / the full symmetric CSC
+pattern; the nested-dissection back ends keep a compact storage of the lower
+3 x 3 blocks only (9 slots per block), which is also cheaper to assemble.
 
 Degrees of freedom are vertex-major: dof ``3 v + k`` is coordinate k of vertex v.
 """
@@ -133,8 +145,14 @@ class SuperLUSystem(_Base):
     def solve(self, data, rhs):
         A = sp.csc_matrix((data[: self.size], self.indices, self.indptr),
                           shape=(self.ndof, self.ndof))
-        lu = spla.splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
-                       options=dict(SymmetricMode=True))
+        try:
+            lu = spla.splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                           options=dict(SymmetricMode=True))
+        except RuntimeError as e:  # exactly singular
+            raise np.linalg.LinAlgError(str(e)) from None
+        # no pivoting on a symmetric matrix: the pivots are those of L D L^T
+        if not np.all(lu.U.diagonal() > 0):
+            raise np.linalg.LinAlgError("matrix is not positive definite")
         return lu.solve(rhs)
 
 
@@ -253,6 +271,47 @@ class _BlockStorage(_Base):
         return self._index(self.pos[vi], self.pos[vj], ki, kj)
 
 
+class CompactBandedSystem(_BlockStorage):
+    """:class:`BandedSystem`'s banded Cholesky behind the compact block storage.
+
+    The caller assembles into 9 slots per lower vertex block (a few times
+    smaller than the dense band, so ``np.bincount`` and the updates of
+    ``data`` are cheaper); :meth:`solve` scatters the slots into a persistent
+    LAPACK band array (grid order along the shorter side) and factorizes it.
+    """
+
+    def __init__(self, m: int, n: int, pairs):
+        v = np.arange(m * n)
+        r, c = v // n, v % n
+        order = r * n + c if n <= m else c * m + r  # vertex -> position
+        self._init_storage(m, n, pairs, order)
+        pat = self.pat
+        dv = int((pat.pu - pat.pv).max()) if pat.key.size else 0
+        self.bw = 3 * dv + 2
+        k = np.arange(3)
+        i = 3 * pat.pu[:, None, None] + k[:, None] + 0 * k  # (blocks, 3, 3)
+        j = 3 * pat.pv[:, None, None] + 0 * k[:, None] + k
+        slot = np.arange(self.size).reshape(-1, 3, 3)
+        keep = i >= j
+        self.src = slot[keep]
+        self.bpos = ((i - j) + (self.bw + 1) * j)[keep]  # Fortran order: no copy in LAPACK
+        self._ab = None
+
+    def solve(self, data, rhs):
+        if self._ab is None:
+            self._ab = np.zeros((self.bw + 1) * self.ndof)
+        ab = self._ab
+        ab.fill(0.0)
+        ab[self.bpos] = data[self.src]
+        c = sla.cholesky_banded(ab.reshape(self.bw + 1, self.ndof, order="F"), lower=True,
+                                overwrite_ab=True, check_finite=False)
+        y = sla.cho_solve_banded((c, True), np.asarray(rhs, float)[self.pdof],
+                                 overwrite_b=True, check_finite=False)
+        x = np.empty_like(y)
+        x[self.pdof] = y
+        return x
+
+
 class MultifrontalSystem(_BlockStorage):
     """Supernodal multifrontal Cholesky with dense fronts, nested-dissection
     ordering of the grid (:func:`grid_nested_dissection`).
@@ -288,6 +347,17 @@ class MultifrontalSystem(_BlockStorage):
         for c in range(nn):
             if parent[c] >= 0:
                 children[parent[c]].append(c)
+        # every coupling must join a node to one of its ancestors (a node's
+        # subtree is the node range [lo, s] in postorder)
+        lo = np.arange(nn)
+        for c in range(nn):
+            if parent[c] >= 0:
+                lo[parent[c]] = min(lo[parent[c]], lo[c])
+        node_of = np.repeat(np.arange(nn), sizes)
+        t, u = node_of[pat.pu], node_of[pat.pv]
+        if np.any((u < lo[t]) | (u > t)):
+            raise ValueError("the pattern couples vertices that the grid dissection "
+                             "separates (couplings must stay within two rows / columns)")
         struct = [None] * nn
         for s in range(nn):
             st, en = start[s], end[s]
@@ -345,6 +415,21 @@ class MultifrontalSystem(_BlockStorage):
             rb = _runs(dof[q:])
             rb = [(a + q, d, L) for a, d, L in rb]
             self.ea[c] = (q, dof[:q], dof[q:], rp, rb)
+        # the child covering most of a parent's F22 initializes it by copy; the
+        # rest of F22 is zeroed (gaps: the complement of its runs)
+        self.first = [None] * nn
+        for p in range(nn):
+            B = int(self.b[p])
+            if not B or not children[p]:
+                continue
+            c = max(children[p], key=lambda c: self.ea[c][2].size)
+            ib = self.ea[c][2]
+            if ib.size == 0:
+                continue
+            cover = np.zeros(B, bool)
+            cover[ib] = True
+            gaps = _runs(np.flatnonzero(~cover))
+            self.first[p] = (c, [(d, d + L) for _, d, L in gaps])
         # persistent factor storage: F11 (K x K) then F21 (B x K) of every
         # node, Fortran order; the stored entries land at fixed places
         sz = self.k * self.k + self.b * self.k
@@ -396,7 +481,7 @@ class MultifrontalSystem(_BlockStorage):
         for i, a in enumerate(pool):
             if a.size >= n and (best < 0 or a.size < pool[best].size):
                 best = i
-        return pool.pop(best) if best >= 0 else np.empty(n)
+        return pool.pop(best) if best >= 0 else np.zeros(n)
 
     def factor(self, data):
         """Numerical factorization of the stored matrix ``data`` (length >= size)."""
@@ -413,13 +498,37 @@ class MultifrontalSystem(_BlockStorage):
             o = int(self.off[s])
             F11 = buf[o:o + K * K].reshape(K, K, order="F")
             F21 = buf[o + K * K:o + K * K + B * K].reshape(B, K, order="F")
+            first = None
             if B:
                 w22 = self._take(B * B)
                 F22 = w22[:B * B].reshape(B, B, order="F")
-                F22.fill(0.0)
+                first = self.first[s] if COPY_FIRST else None
+                if first is not None:
+                    nr = len(self.ea[first[0]][4])
+                    if nr * nr * RUNCOST >= upd[first[0]][1].size:
+                        first = None  # scattered: plain zero + add
+                if first is None:
+                    F22.fill(0.0)
+                else:
+                    c, gaps = first
+                    rb = self.ea[c][4]
+                    U = upd[c][1]
+                    for a, e in gaps:
+                        F22[:, a:e] = 0.0
+                    for sb, db, Lb in rb:
+                        for a, e in gaps:
+                            F22[a:e, db:db + Lb] = 0.0
+                        for sa, da, La in rb:
+                            F22[da:da + La, db:db + Lb] = U[sa:sa + La, sb:sb + Lb]
             for c in self.children[s]:
                 wc, U = upd.pop(c)
-                self._extend_add(F11, F21, F22 if B else None, U, self.ea[c])
+                if first is not None and c == first[0]:
+                    q, ip, _, rp, rb = self.ea[c]
+                    if rp:
+                        self._add_lower(F11, U, rp, rp, True)
+                        self._add_lower(F21, U, rb, rp, False)
+                else:
+                    self._extend_add(F11, F21, F22 if B else None, U, self.ea[c])
                 self._pool.append(wc)
             L11, info = potrf(F11, lower=1, overwrite_a=1, clean=0)
             if info != 0:
@@ -469,6 +578,7 @@ class MultifrontalSystem(_BlockStorage):
 
 _LAPACK_CACHE = []
 RUNCOST = 100.0
+COPY_FIRST = True
 
 
 def _LAPACK():
@@ -507,8 +617,11 @@ class NDSuperLUSystem(_BlockStorage):
 
     def solve(self, data, rhs):
         A = sp.csc_matrix((data[self.src], self.rows, self.indptr), shape=(self.ndof, self.ndof))
-        lu = spla.splu(A, permc_spec="NATURAL", diag_pivot_thresh=0.0,
-                       options=dict(SymmetricMode=True))
+        try:
+            lu = spla.splu(A, permc_spec="NATURAL", diag_pivot_thresh=0.0,
+                           options=dict(SymmetricMode=True))
+        except RuntimeError as e:  # exactly singular
+            raise np.linalg.LinAlgError(str(e)) from None
         if np.any(lu.U.diagonal() <= 0):
             raise np.linalg.LinAlgError("matrix is not positive definite")
         y = lu.solve(np.asarray(rhs, float)[self.pdof])
@@ -517,17 +630,49 @@ class NDSuperLUSystem(_BlockStorage):
         return x
 
 
+#: ``make_system(backend="auto")`` keeps the (compact) banded solver while the
+#: shorter grid side s is at most BANDED_MAX_SIDE, or, for elongated webs (long
+#: side L), at most min(BANDED_MAX_SIDE_LONG, BANDED_MAX_SIDE + 12 (L / s - 1)).
+#: Measured factor + solve, 1 BLAS thread (banded vs multifrontal): 64x64 72 vs
+#: 82 ms, 72x72 112 vs 104 ms, 80x80 149 vs 124 ms, 150x64 165 vs 218 ms,
+#: 300x56 272 vs 468 ms, 200x80 409 vs 425 ms, 200x96 827 vs 836 ms,
+#: 300x100 1071 vs 897 ms.
+BANDED_MAX_SIDE = 64
+BANDED_MAX_SIDE_LONG = 96
+
+
+def auto_backend(m: int, n: int) -> str:
+    """The back end ``make_system(backend="auto")`` uses for an m x n web."""
+    s, L = min(m, n), max(m, n)
+    limit = min(BANDED_MAX_SIDE_LONG, BANDED_MAX_SIDE + 12.0 * (L / max(s, 1) - 1.0))
+    return "compact-banded" if s <= max(BANDED_MAX_SIDE, limit) else "multifrontal"
+
+
 def make_system(m: int, n: int, pairs, backend: str = "auto"):
-    """Pick the back end: banded while its storage stays small (about
-    min(m, n) <= 60), SuperLU beyond."""
+    """Build the linear system of an m x n web.
+
+    backend: ``"banded"`` (:class:`BandedSystem`, dense band storage),
+    ``"compact-banded"`` (:class:`CompactBandedSystem`), ``"multifrontal"``
+    (:class:`MultifrontalSystem`), ``"superlu"`` (:class:`SuperLUSystem`),
+    ``"ndsuperlu"`` (:class:`NDSuperLUSystem`), or ``"auto"``
+    (:func:`auto_backend`: compact banded for narrow webs, multifrontal for
+    wide ones; SuperLU if the pattern reaches beyond the 2-ring of the grid).
+    """
     if backend == "auto":
-        backend = "banded" if min(m, n) <= 60 else "superlu"
+        backend = auto_backend(m, n)
+        if backend == "multifrontal":
+            try:
+                return MultifrontalSystem(m, n, pairs)
+            except ValueError:  # couplings across the dissection's separators
+                return SuperLUSystem(m, n, pairs)
     if backend == "banded":
         return BandedSystem(m, n, pairs)
     if backend == "superlu":
         return SuperLUSystem(m, n, pairs)
     if backend == "multifrontal":
         return MultifrontalSystem(m, n, pairs)
+    if backend == "compact-banded":
+        return CompactBandedSystem(m, n, pairs)
     if backend == "ndsuperlu":
         return NDSuperLUSystem(m, n, pairs)
     raise ValueError(f"unknown linear solver back end {backend!r}")

@@ -133,7 +133,7 @@ class Solver:
                  step_scale: float = 0.75, mu_pos: float | None = None,
                  energy: str = "osculating"):
         pb = self.problem = problem
-        P0 = np.asarray(P0, float)
+        P0 = EN._check_web(P0)
         if P0.shape != (pb.m, pb.n, 3):
             raise ValueError(f"start web has shape {P0.shape}, expected {(pb.m, pb.n, 3)}")
         if rule not in ("gn", "lm"):
