@@ -256,15 +256,40 @@ class Solver:
         Sb = np.repeat(S[:, None, :], 7, axis=1)  # column vertex
         idx = self.sys.block_index(Sa, Sb)  # (K, 7, 7, 3, 3)
         self.idx_local = idx.transpose(0, 1, 3, 2, 4).reshape(S.shape[0], -1)
-        # constant linear part (fairness, approximation, targets), in storage
-        li = self.sys.block_index(H.row, H.col)  # (nnz, 3, 3)
-        eye = np.eye(3)
-        self.data_lin = np.bincount(li.ravel(), weights=(H.data[:, None, None] * eye).ravel(),
-                                    minlength=size + 1)
+        self._refresh_linear()
         self.idx_diag = self.sys.diag_index()
         self.dof_local = (3 * S[:, :, None] + np.arange(3)).reshape(S.shape[0], -1)
         if self.guide_ids.size:
             self.idx_guide = self.sys.block_index(self.guide_ids, self.guide_ids)
+
+    def _refresh_linear(self):
+        """The constant linear part (fairness, approximation, targets) in the
+        system's storage. Its pattern is in the system's from the start
+        (fairness neighbours and every diagonal block), so changing targets
+        never needs a new pattern."""
+        H = self.H_lin
+        li = self.sys.block_index(H.row, H.col)  # (nnz, 3, 3)
+        self.data_lin = np.bincount(li.ravel(), weights=(H.data[:, None, None] * np.eye(3)).ravel(),
+                                    minlength=self.sys.size + 1)
+
+    def set_targets(self, ids, positions):
+        """Replace the point targets (dragged or pinned vertices; input units)
+        and keep the current state, auxiliaries, pattern and damping: what a
+        drag tool calls on every mouse move before a few warm-started steps."""
+        pb = self.problem
+        ids = np.asarray(ids, int).ravel()
+        pos = np.asarray(positions, float).reshape(-1, 3)
+        if ids.size != pos.shape[0]:
+            raise ValueError(f"{ids.size} target ids but {pos.shape[0]} target positions")
+        if ids.size and (ids.min() < 0 or ids.max() >= pb.m * pb.n):
+            raise ValueError(f"target vertex ids must lie in 0..{pb.m * pb.n - 1}")
+        if not np.all(np.isfinite(pos)):
+            raise ValueError("target positions must be finite")
+        pb.target_ids, pb.target_pos = ids, pos
+        self._build_linear()
+        self._refresh_linear()
+        self._E = self._energy(self.X, self.aux)
+        self.best = (self._E["total"], self.X.copy(), self.aux.copy())
 
     # -------------------------------------------------------------- energy
     def _guide_terms(self, X):
