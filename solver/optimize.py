@@ -149,9 +149,11 @@ class Solver:
         #: projection: the auxiliaries then sit at their optimum for the new
         #: positions, which makes the gain ratio, and so the damping, honest)
         self.reproject = 2
-        #: Marquardt scaling (damping mu * diag(H) instead of mu * I); measured
-        #: no better on the paper's webs, kept off
-        self.marquardt = False
+        #: Madsen-Nielsen tau: the first LM damping is tau * max diag(H). The
+        #: damping settles near 1e-6 on the paper's webs whatever tau (tried
+        #: 1e-6 ... 1e-10; Marquardt's diag(H) scaling and undamped
+        #: auxiliaries were no better either).
+        self.lm_tau = 1e-6
         self.origin = P0.reshape(-1, 3).mean(axis=0)
         self.L = float(pb.L)
         self.X = self._to_internal(P0.reshape(-1, 3))
@@ -355,12 +357,7 @@ class Solver:
         JpT = np.ascontiguousarray(Jp.transpose(0, 2, 1))  # contiguous: batched matmul is 10x faster
         Hpp = JpT @ Jp  # (K, 21, 21)
         Hpa = JpT @ Ja  # (K, 21, A)
-        Haa = Ja.transpose(0, 2, 1) @ Ja
-        if self.marquardt:
-            d = np.diagonal(Haa, axis1=1, axis2=2)
-            Haa = Haa + (mu_a * np.maximum(d, 1e-12))[:, :, None] * np.eye(A)
-        else:
-            Haa = Haa + mu_a * np.eye(A)
+        Haa = Ja.transpose(0, 2, 1) @ Ja + mu_a * np.eye(A)
         gp = np.einsum("kri,kr->ki", Jp, r)
         ga = np.einsum("kra,kr->ka", Ja, r)
         if A:
@@ -374,10 +371,7 @@ class Solver:
         data = np.bincount(self.idx_local.ravel(), weights=M.reshape(K, -1).ravel(),
                            minlength=size + 1)
         data += self.data_lin
-        if self.marquardt:
-            data[self.idx_diag] += mu_p * np.maximum(data[self.idx_diag], 1e-12)
-        else:
-            data[self.idx_diag] += mu_p
+        data[self.idx_diag] += mu_p
         rhs_loc = -gp + np.einsum("kia,ka->ki", Hpa, Zg)
         rhs = np.bincount(self.dof_local.ravel(), weights=rhs_loc.ravel(),
                           minlength=3 * self.problem.m * self.problem.n)
@@ -466,7 +460,7 @@ class Solver:
                 dmax = float(data[self.idx_diag].max())
             except np.linalg.LinAlgError:
                 dmax = 1.0
-            self.mu = 1e-6 * max(dmax if np.isfinite(dmax) else 1.0, 1e-12)
+            self.mu = self.lm_tau * max(dmax if np.isfinite(dmax) else 1.0, 1e-12)
         for _ in range(30):
             try:
                 dp, da, gp, ga = self._solve_step(self.mu, self.mu)
