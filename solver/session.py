@@ -184,20 +184,33 @@ class WebSession:
         return list(self.optimize_steps(iterations, **kw))
 
     # ----------------------------------------------------------- propagating
-    def grow_steps(self, rows: int):
+    def grow_steps(self, rows: int, before: bool = False):
         """Generator: add ``rows`` rows, optimizing the whole web after every
         ``optimize_every`` rows with the growth rule (fixed-damping GN unless
         the optimizer is forced). Yields ("row", m) after each new row and
-        ("iteration", record) after each solver iteration."""
+        ("iteration", record) after each solver iteration.
+
+        ``before=True`` grows on the other side of V_0: new rows go before
+        row 0 (so row indices of existing vertices shift by one per row; the
+        approximation targets follow). Not with a guide curve, which steers
+        the rows after V_0."""
         st = self.settings
         rule = "gn" if st.optimizer == "auto" else st.optimizer
+        if before and self.guide is not None:
+            raise InputError("a guide curve steers the rows after V_0: grow before V_0 without it")
+        n = self.shape[1]
         for k in range(rows):
             t0 = time.perf_counter()
             q = PR.propagate_row(self.P, self.kind, method=st.propagation, sweeps=st.sweeps,
-                                 ggg_normal=st.ggg_normal)
+                                 ggg_normal=st.ggg_normal, reverse=before)
             if not np.all(np.isfinite(q)):
                 raise InputError(f"propagation of row {self.shape[0]} failed (non-finite vertices)")
-            self.P = np.concatenate([self.P, q[None]], axis=0)
+            if before:
+                self.P = np.concatenate([q[None], self.P], axis=0)
+                self.appro_ids = self.appro_ids + n
+                self.aux = None  # interior vertices are renumbered
+            else:
+                self.P = np.concatenate([self.P, q[None]], axis=0)
             self.seconds["propagation"] += time.perf_counter() - t0
             yield ("row", self.shape[0])
             last = k == rows - 1

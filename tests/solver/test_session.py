@@ -1,0 +1,46 @@
+"""WebSession: growing on both sides of V_0."""
+import numpy as np
+import pytest
+
+from solver import design as DS
+from solver import energy as EN
+from solver.errors import InputError
+from tests import analytic
+
+
+def _session(kind="GGG", rows=3):
+    P = analytic.cylinder_ggg(rows, 12, h=0.1)
+    s, _ = DS.build_session(DS.normalize({"kind": kind, "web": P, "rows": rows,
+                                          "approximate": "curve"}))
+    return s, P
+
+
+def test_grow_before_v0_keeps_v0_and_its_targets():
+    s, P = _session()
+    for _ in s.grow_steps(2, before=True):
+        pass
+    assert s.P.shape == (5, 12, 3)
+    # V_0 is now row 2 and is still what the approximation holds
+    np.testing.assert_array_equal(s.appro_ids, np.arange(12) + 24)
+    assert np.abs(s.P[2] - P[0]).max() < 1e-3
+    ev = EN.evaluate(s.P, "GGG")
+    assert ev.E_c < 1e-6
+
+
+def test_grow_before_reproduces_the_exact_cylinder_web_without_optimizing():
+    P = analytic.cylinder_ggg(6, 12, h=0.1)
+    s, _ = DS.build_session(DS.normalize({"kind": "GGG", "web": P[3:], "rows": 3,
+                                          "iterations": 0}))
+    s.settings.ggg_normal = "principal"  # exact on the cylinder
+    for _ in s.grow_steps(1, before=True):
+        pass
+    # the interior columns of the new first row are the cylinder's row 2
+    assert np.abs(s.P[0, 2:-2] - P[2, 2:-2]).max() < 1e-12
+
+
+def test_grow_before_refuses_a_guide():
+    s, P = _session()
+    from solver.optimize import Guide
+    s.guide = Guide(P[:, 0].copy(), 0)
+    with pytest.raises(InputError, match="guide"):
+        list(s.grow_steps(1, before=True))
