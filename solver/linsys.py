@@ -19,7 +19,7 @@ Back ends (:func:`make_system` picks one):
   (separators two grid lines wide) and a supernodal multifrontal Cholesky with
   dense fronts (LAPACK ``potrf``, BLAS ``trsm`` / ``syrk``); all structure is
   built once, an iteration gathers values into the fronts and factorizes them.
-  The fastest for wide webs (about 6x faster than SuperLU at 200 x 200).
+  The fastest for wide webs (200 x 200: about 1.5 s against 12-16 s for SuperLU).
 * :class:`SuperLUSystem`: SuperLU with a symmetric minimum-degree ordering
   (``MMD_AT_PLUS_A``, no pivoting), and :class:`NDSuperLUSystem`, SuperLU on
   the nested-dissection ordering; kept for comparison and as fallbacks.
@@ -258,12 +258,15 @@ class _BlockStorage(_Base):
     def block_index(self, U, V):
         pu = self.pos[np.asarray(U)]
         pv = self.pos[np.asarray(V)]
-        blk = np.where(pu >= pv, self.pat.lookup(np.maximum(pu, pv), np.minimum(pu, pv)), -1)
+        lower = pu >= pv
+        blk = self.pat.lookup(np.where(lower, pu, pv), np.where(lower, pv, pu))
+        ok = lower & (blk >= 0)
         k = np.arange(3)
-        kl = 3 * k[:, None] + k[None, :]
-        idx = 9 * blk[..., None, None] + kl
-        diag_up = (pu == pv)[..., None, None] & (k[:, None] < k[None, :])
-        return np.where((blk[..., None, None] < 0) | diag_up, self.size, idx)
+        out = 9 * blk[..., None, None] + (3 * k[:, None] + k[None, :])
+        out[~ok] = self.size
+        diag = ok & (pu == pv)
+        out[diag] = np.where(k[:, None] < k[None, :], self.size, out[diag])
+        return out
 
     def entry_index(self, I, J):
         vi, ki = np.divmod(np.asarray(I, np.int64), 3)
@@ -577,7 +580,11 @@ class MultifrontalSystem(_BlockStorage):
 
 
 _LAPACK_CACHE = []
+#: extend-add by slices over contiguous runs when (number of runs)^2 * RUNCOST
+#: < entries of the update matrix, else by fancy indexing (np.ix_)
 RUNCOST = 100.0
+#: initialize each F22 by copying its largest child's update (and zeroing the
+#: gaps) instead of zero-fill + add: about 5 % faster at 200 x 200
 COPY_FIRST = True
 
 

@@ -1,0 +1,231 @@
+"""solver.linsys: every back end solves SPD systems with the real web pattern."""
+import numpy as np
+import pytest
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from solver import energy as EN
+from solver import linsys as LS
+from solver import optimize as O
+from solver import web as W
+
+BACKENDS = {
+    "banded": LS.BandedSystem,
+    "superlu": LS.SuperLUSystem,
+    "ndsuperlu": LS.NDSuperLUSystem,
+    "multifrontal": LS.MultifrontalSystem,
+    "multifrontal-leaf4": lambda m, n, p: LS.MultifrontalSystem(m, n, p, leaf=4),
+    "compact-banded": LS.CompactBandedSystem,
+}
+SIZES = [(3, 4), (7, 9), (12, 5), (5, 12), (20, 20), (31, 17)]
+
+
+def web_pattern(kind, m, n):
+    """Stencil pairs of every interior vertex and the fairness triples, and the
+    local blocks (vertex lists) a random SPD matrix is built from."""
+    S = EN.layout(kind, m, n).S
+    groups = [S]
+    for f in W.FAMILIES:
+        groups.append(np.stack(W.polyline_triples(m, n, f), axis=1))
+    a, b = zip(*(LS.stencil_pairs(g) for g in groups))
+    return (np.concatenate(a), np.concatenate(b)), groups
+
+
+def random_spd(m, n, groups, rng, shift=1e-2):
+    """Sum of random PSD blocks on each stencil / triple plus shift I: returns
+    the local (vertex list, dense block) terms and the sparse reference matrix."""
+    N = m * n
+    terms, rows, cols, vals = [], [], [], []
+    for g in groups:
+        s = g.shape[1]
+        G = rng.standard_normal((g.shape[0], 3 * s, 3 * s))
+        M = G @ G.transpose(0, 2, 1) / (3 * s)
+        terms.append((g, M))
+        dof = (3 * g[:, :, None] + np.arange(3)).reshape(g.shape[0], -1)
+        rows.append(np.repeat(dof, 3 * s, axis=1).ravel())
+        cols.append(np.tile(dof, (1, 3 * s)).ravel())
+        vals.append(M.ravel())
+    A = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                      shape=(3 * N, 3 * N)) + shift * sp.identity(3 * N)
+    return terms, A.tocsc(), shift
+
+
+def assemble(sys_, terms, shift):
+    """Like Solver._assemble: scatter the local blocks through block_index."""
+    parts, w = [], []
+    for g, M in terms:
+        K, s = g.shape
+        U = np.repeat(g[:, :, None], s, axis=2)
+        V = np.repeat(g[:, None, :], s, axis=1)
+        idx = sys_.block_index(U, V)  # (K, s, s, 3, 3)
+        parts.append(idx.ravel())
+        w.append(M.reshape(K, s, 3, s, 3).transpose(0, 1, 3, 2, 4).ravel())
+    data = np.bincount(np.concatenate(parts), weights=np.concatenate(w),
+                       minlength=sys_.size + 1)
+    data[sys_.diag_index()] += shift
+    return data
+
+
+@pytest.mark.parametrize("backend", list(BACKENDS))
+@pytest.mark.parametrize("m,n", SIZES)
+@pytest.mark.parametrize("kind", ["GGG", "AAG"])
+def test_solves_random_spd(backend, m, n, kind):
+    rng = np.random.default_rng(m * 100 + n)
+    pairs, groups = web_pattern(kind, m, n)
+    terms, A, shift = random_spd(m, n, groups, rng)
+    sys_ = BACKENDS[backend](m, n, pairs)
+    data = assemble(sys_, terms, shift)
+    assert data.size == sys_.size + 1
+    rhs = rng.standard_normal(3 * m * n)
+    x = sys_.solve(data, rhs)
+    ref = spla.spsolve(A, rhs)
+    assert np.linalg.norm(A @ x - rhs) <= 1e-10 * np.linalg.norm(rhs)
+    assert np.allclose(x, ref, rtol=1e-8, atol=1e-8 * np.abs(ref).max())
+    # a second solve with other values reuses the structure
+    data2 = 2.0 * data
+    x2 = sys_.solve(data2, rhs)
+    assert np.allclose(x2, 0.5 * x, rtol=1e-9, atol=1e-12 * np.abs(x).max())
+
+
+@pytest.mark.parametrize("runcost", [0.0, 1e12])
+def test_multifrontal_extend_add_paths(monkeypatch, runcost):
+    """Slice (contiguous runs) and fancy-index extend-add give the same result."""
+    monkeypatch.setattr(LS, "RUNCOST", runcost)
+    m, n = 23, 19
+    rng = np.random.default_rng(5)
+    pairs, groups = web_pattern("GGG", m, n)
+    terms, A, shift = random_spd(m, n, groups, rng)
+    for leaf in (4, 16, 64):
+        sys_ = LS.MultifrontalSystem(m, n, pairs, leaf=leaf)
+        rhs = rng.standard_normal(3 * m * n)
+        x = sys_.solve(assemble(sys_, terms, shift), rhs)
+        assert np.linalg.norm(A @ x - rhs) <= 1e-10 * np.linalg.norm(rhs)
+
+
+@pytest.mark.parametrize("backend", list(BACKENDS))
+def test_not_positive_definite_raises(backend):
+    m, n = 11, 8
+    rng = np.random.default_rng(1)
+    pairs, groups = web_pattern("GGG", m, n)
+    terms, A, shift = random_spd(m, n, groups, rng)
+    sys_ = BACKENDS[backend](m, n, pairs)
+    data = assemble(sys_, terms, shift)
+    bad = data.copy()
+    bad[sys_.diag_index()[3 * 40 + 1]] -= 1e3  # one very negative diagonal entry
+    with pytest.raises(np.linalg.LinAlgError):
+        sys_.solve(bad, np.ones(3 * m * n))
+    with pytest.raises(np.linalg.LinAlgError):
+        sys_.solve(-data, np.ones(3 * m * n))
+    # the system is still usable afterwards
+    rhs = rng.standard_normal(3 * m * n)
+    x = sys_.solve(data, rhs)
+    assert np.linalg.norm(A @ x - rhs) <= 1e-10 * np.linalg.norm(rhs)
+
+
+@pytest.mark.parametrize("backend", list(BACKENDS))
+@pytest.mark.parametrize("m,n", [(7, 9), (12, 5), (5, 12)])
+def test_scatter_indices_round_trip(backend, m, n):
+    """A known symmetric matrix assembled through block_index + bincount reads
+    back through entry_index; every pattern entry is kept in one orientation."""
+    pairs, _ = web_pattern("GGG", m, n)
+    sys_ = BACKENDS[backend](m, n, pairs)
+    N = m * n
+    a, b = pairs
+    U, V = np.unique(np.stack([np.concatenate([a, b, np.arange(N)]),
+                               np.concatenate([b, a, np.arange(N)])]), axis=1)
+    rng = np.random.default_rng(3)
+    D = rng.standard_normal((3 * N, 3 * N))
+    D = D + D.T
+    k = np.arange(3)
+    I = 3 * U[:, None, None] + k[:, None] + 0 * k  # (P, 3, 3)
+    J = 3 * V[:, None, None] + 0 * k[:, None] + k
+    idx = sys_.block_index(U, V)
+    assert idx.shape == U.shape + (3, 3)
+    assert np.array_equal(idx, sys_.entry_index(I, J))
+    data = np.bincount(idx.ravel(), weights=D[I, J].ravel(), minlength=sys_.size + 1)
+    kept = idx != sys_.size
+    # stored entries hold exactly D (each stored slot receives one entry)
+    assert np.allclose(data[idx[kept]], D[I[kept], J[kept]])
+    assert np.bincount(idx[kept].ravel(), minlength=sys_.size).max() == 1
+    # each entry is stored in at least one orientation
+    idxT = np.swapaxes(sys_.block_index(V, U), -1, -2)
+    assert np.all(kept | (idxT != sys_.size))
+    # diagonal
+    d = sys_.diag_index()
+    assert np.all(d < sys_.size)
+    assert np.allclose(data[d], np.diag(D))
+    # pairs outside the pattern are dropped
+    far = sys_.entry_index(np.array([3 * (N - 1)]), np.array([0]))
+    far_t = sys_.entry_index(np.array([0]), np.array([3 * (N - 1)]))
+    assert far[0] == sys_.size and far_t[0] == sys_.size
+
+
+@pytest.mark.parametrize("m,n", [(9, 9), (30, 17), (17, 30), (40, 3)])
+def test_nested_dissection_separates(m, n):
+    """Nodes partition the vertices, come in postorder, and every coupled pair
+    lies on one root-to-leaf path of the dissection tree."""
+    nodes, parent = LS.grid_nested_dissection(m, n, leaf=8)
+    allv = np.concatenate(nodes)
+    assert np.array_equal(np.sort(allv), np.arange(m * n))
+    assert all(p == -1 or p > c for c, p in enumerate(parent))
+    node_of = np.empty(m * n, int)
+    for i, v in enumerate(nodes):
+        node_of[v] = i
+
+    def ancestors(i):
+        out = {i}
+        while parent[i] >= 0:
+            i = parent[i]
+            out.add(i)
+        return out
+
+    anc = [ancestors(i) for i in range(len(nodes))]
+    pairs, _ = web_pattern("GGG", m, n)
+    a, b = node_of[pairs[0]], node_of[pairs[1]]
+    for x, y in set(zip(a.tolist(), b.tolist())):
+        assert x in anc[y] or y in anc[x]
+
+
+def test_make_system_auto(monkeypatch):
+    pairs, _ = web_pattern("GGG", 12, 10)
+    assert isinstance(LS.make_system(12, 10, pairs), LS.CompactBandedSystem)
+    assert LS.auto_backend(42, 36) == "compact-banded"
+    assert LS.auto_backend(36, 42) == "compact-banded"
+    assert LS.auto_backend(300, 56) == "compact-banded"
+    assert LS.auto_backend(100, 100) == "multifrontal"
+    assert LS.auto_backend(200, 200) == "multifrontal"
+    monkeypatch.setattr(LS, "BANDED_MAX_SIDE", 8)
+    monkeypatch.setattr(LS, "BANDED_MAX_SIDE_LONG", 8)
+    assert isinstance(LS.make_system(12, 10, pairs), LS.MultifrontalSystem)
+    far = (np.concatenate([pairs[0], [0]]), np.concatenate([pairs[1], [119]]))
+    assert isinstance(LS.make_system(12, 10, far), LS.SuperLUSystem)
+    assert isinstance(LS.make_system(12, 10, pairs, "superlu"), LS.SuperLUSystem)
+    assert isinstance(LS.make_system(12, 10, pairs, "banded"), LS.BandedSystem)
+    with pytest.raises(ValueError):
+        LS.make_system(12, 10, pairs, "cholmod")
+
+
+def test_solver_steps_agree_across_backends():
+    """One Gauss-Newton step on a synthetic web is the same for every back end."""
+    m, n = 14, 11
+    P = np.zeros((m, n, 3))
+    r, c = np.meshgrid(np.arange(m), np.arange(n), indexing="ij")
+    P[..., 0] = c * 0.1 + r * 0.05
+    P[..., 1] = r * 0.087
+    P[..., 2] = 0.3 * np.sin(P[..., 0]) * np.cos(P[..., 1])
+    pb = O.Problem("GGG", m, n, 0.1, appro_ids=np.arange(n), appro_pos=P[0].copy())
+    webs = {}
+    for be in ("banded", "superlu", "multifrontal", "ndsuperlu", "compact-banded"):
+        s = O.Solver(pb, P, rule="gn", backend=be)
+        s.step()
+        s.step()
+        webs[be] = s.web
+    for be, w in webs.items():
+        assert np.allclose(w, webs["banded"], rtol=0, atol=1e-9), be
+
+
+def test_multifrontal_rejects_far_couplings():
+    pairs, _ = web_pattern("GGG", 12, 12)
+    far = (np.concatenate([pairs[0], [0]]), np.concatenate([pairs[1], [143]]))
+    with pytest.raises(ValueError):
+        LS.MultifrontalSystem(12, 12, far)
