@@ -77,6 +77,69 @@ def _evaluate_parser(sub):
     return p
 
 
+def _fabricate_parser(sub):
+    p = sub.add_parser("fabricate", help="flat slats, node schedule and cut files of a web",
+                       description="Unroll the slats of a web and write slats.csv, nodes.csv, "
+                                   "slats.svg, slats.dxf and report.json into --out DIR.")
+    A = p.add_argument
+    A("web")
+    A("--kind", type=str.upper, choices=DS.CHOICES["kind"])
+    A("--cols", type=int, help="row length of web files without a gridshell-web header")
+    A("--every", type=int, default=1, help="keep every k-th polyline of each family")
+    A("--trim", help="keep index ranges, e.g. V:2:30,U:3:20,W:-5:5")
+    A("--width", type=float, help="slat width, scene units (default: a quarter of the slat spacing)")
+    A("--thickness", type=float, help="slat thickness, scene units (default: width / 10)")
+    A("--material", help="E_GPa,sigma_MPa: Young's modulus and allowable stress")
+    A("--unit-scale", type=float, default=1.0, help="metres per scene unit for the cut files (default 1)")
+    A("--shift", type=str.upper, choices=("V", "U", "W"),
+      help="shift this family by half a node spacing in the node schedule (paper §1)")
+    A("--out", help="output directory")
+    A("--json", action="store_true", help="print a summary as one JSON line")
+    return p
+
+
+def cmd_fabricate(args) -> int:
+    import shutil
+    import tempfile
+
+    from . import cutfiles
+    from .fabricate import fabricate
+
+    if not args.out:
+        raise InputError("no output directory: give --out DIR")
+    out = os.path.abspath(args.out)
+    if os.path.exists(out) and not os.path.isdir(out):
+        raise InputError(f"--out {args.out!r} is a file, not a directory")
+    parent = os.path.dirname(out)
+    if not os.path.isdir(parent):
+        raise InputError(f"cannot write into {args.out!r}: directory {parent!r} does not exist")
+    P, header = objio.read_web_obj(args.web, cols=args.cols, kind=args.kind)
+    kind = args.kind or header.get("kind")
+    if not kind:
+        raise InputError(f"{args.web} has no gridshell-web header: give --kind GGG, AGG or AAG")
+    fab = fabricate(P, kind, every=args.every, trim=args.trim, width=args.width,
+                    thickness=args.thickness, material=args.material, unit_scale=args.unit_scale,
+                    shift=args.shift)
+    texts = cutfiles.all_files(fab, P)  # everything built before anything is written
+    os.makedirs(out, exist_ok=True)
+    tmp = tempfile.mkdtemp(prefix=".fabricate-", dir=out)
+    try:
+        for name, text in texts.items():
+            with open(os.path.join(tmp, name), "w", encoding="utf-8", newline="\n") as fh:
+                fh.write(text)
+        for name in texts:
+            os.replace(os.path.join(tmp, name), os.path.join(out, name))
+    except OSError as exc:
+        raise InputError(f"cannot write into {args.out!r}: {exc.strerror or exc}") from None
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    if args.json:
+        rep = fab.report()
+        print(json.dumps(_jsonable({k: rep[k] for k in ("counts", "total_length", "worst_deviation",
+                                                       "worst_stress", "failures")})))
+    return 0
+
+
 def _jsonable(x):
     if isinstance(x, dict):
         return {k: _jsonable(v) for k, v in x.items()}
@@ -141,10 +204,13 @@ def main(argv=None) -> int:
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
     _design_parser(sub)
     _evaluate_parser(sub)
+    _fabricate_parser(sub)
     args = p.parse_args(argv)
     try:
         if args.command == "design":
             return cmd_design(args)
+        if args.command == "fabricate":
+            return cmd_fabricate(args)
         return cmd_evaluate(args)
     except InputError as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -21,12 +21,23 @@ Keeping every k-th polyline (``every=k``): V rows ``r ≡ r0``, U columns
 still meet at the nodes ``(r0 + i k, c0 + j k)`` (paper Fig. 15). ``r0``, ``c0``
 default to the choice that centres the kept lines in the inner web.
 
+Trimming (paper Fig. 28): ``trim`` keeps a range of each family's indices,
+``{"V": (2, 30), "U": (3, 20), "W": (-5, 5)}`` or the string
+``"V:2:30,U:3:20,W:-5:5"`` (:func:`parse_trim`): the gridshell is cut along
+those polylines to the inner vertices with r in 2..30, c in 3..20 and c - r in
+-5..5 (bounds inclusive; a family left out is not trimmed). The region is
+convex in (r, c), so every polyline meets it in one run of vertices; lines
+with fewer than 2 vertices in it are dropped. With a trim, ``r0`` and ``c0``
+default to the trim's lower V and U bounds, so the trimming rows and columns
+are themselves kept slats.
+
 Slat ids: ``"V12"`` (row 12), ``"U07"`` (column 7), ``"W-3"`` (diagonal
 c - r = -3), in web indices. Lengths are along the polyline (centre line).
 Everything is vectorized per polyline; no bpy.
 """
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 
 import numpy as np
@@ -90,39 +101,118 @@ def inner_normals(P, kind, normals=None):
     return out
 
 
-def kept_lines(m, n, every=1, r0=None, c0=None):
+_TRIM_ITEM = re.compile(r"^\s*([VUWvuw])\s*:\s*([+-]?\d+)\s*:\s*([+-]?\d+)\s*$")
+
+
+def parse_trim(spec):
+    """Trim ranges from ``"V:2:30,U:3:20,W:-5:5"`` (or a dict {family: (lo, hi)},
+    or None / "" for no trim) -> dict {family: (lo, hi)} of ints, lo <= hi.
+    Raises InputError with one line for a malformed spec."""
+    if spec is None:
+        return {}
+    if isinstance(spec, dict):
+        items = [(str(f).upper(), v) for f, v in spec.items()]
+        out = {}
+        for f, v in items:
+            if f not in W.FAMILIES:
+                raise InputError(f"trim family {f!r} is not V, U or W")
+            try:
+                lo, hi = v
+                if int(lo) != lo or int(hi) != hi:
+                    raise ValueError
+                lo, hi = int(lo), int(hi)
+            except (TypeError, ValueError):
+                raise InputError(f"trim range for {f} must be two whole numbers (lo, hi), not {v!r}") from None
+            out[f] = (lo, hi)
+    else:
+        text = str(spec).strip()
+        if not text:
+            return {}
+        out = {}
+        for item in text.split(","):
+            mt = _TRIM_ITEM.match(item)
+            if not mt:
+                raise InputError(f"malformed trim item {item.strip()!r}: use FAMILY:FIRST:LAST, "
+                                 "e.g. V:2:30,U:3:20,W:-5:5")
+            f = mt.group(1).upper()
+            if f in out:
+                raise InputError(f"trim names family {f} twice: give one range per family")
+            out[f] = (int(mt.group(2)), int(mt.group(3)))
+    for f, (lo, hi) in out.items():
+        if lo > hi:
+            raise InputError(f"trim range {f}:{lo}:{hi} is empty: the first index must not exceed the last")
+    return out
+
+
+def region_mask(m, n, trim=None):
+    """Boolean (m, n): the inner vertices kept after ``trim`` (see :func:`parse_trim`)."""
+    t = parse_trim(trim)
+    r, c = np.meshgrid(np.arange(m), np.arange(n), indexing="ij")
+    ok = (r >= 1) & (r <= m - 2) & (c >= 1) & (c <= n - 2)
+    for f, (lo, hi) in t.items():
+        v = r if f == "V" else c if f == "U" else c - r
+        ok &= (v >= lo) & (v <= hi)
+    return ok
+
+
+def kept_lines(m, n, every=1, r0=None, c0=None, trim=None):
     """Kept polylines of the inner web: {"V": rows, "U": columns, "W": diagonal
-    offsets d = c - r}, each a sorted int array (lines with >= 2 inner vertices)."""
+    offsets d = c - r}, each a sorted int array (lines with >= 2 inner vertices,
+    inside the ``trim`` region if one is given)."""
     k = int(every)
     if k != every or k < 1:
         raise InputError(f"every must be a whole number of at least 1, not {every!r}")
     if m < 4 or n < 4:
         raise InputError(f"a web of {m} x {n} has too few inner vertices for slats "
                          "(needs at least 4 rows and 4 columns)")
+    t = parse_trim(trim)
     if r0 is None:
-        r0 = 1 + ((m - 3) % k) // 2
+        r0 = t["V"][0] if "V" in t else 1 + ((m - 3) % k) // 2
     if c0 is None:
-        c0 = 1 + ((n - 3) % k) // 2
+        c0 = t["U"][0] if "U" in t else 1 + ((n - 3) % k) // 2
     rows = np.arange(1, m - 1)
     cols = np.arange(1, n - 1)
     d = np.arange(1 - (m - 2), (n - 2) - 1 + 1)  # c - r over the inner web
-    count = np.minimum(m - 2, n - 2 - d) - np.maximum(1, 1 - d) + 1
-    d = d[count >= 2]
+    if not t:
+        count = np.minimum(m - 2, n - 2 - d) - np.maximum(1, 1 - d) + 1
+        rows_ok = np.ones(rows.shape, bool)
+        cols_ok = np.ones(cols.shape, bool)
+    else:
+        R = region_mask(m, n, t)
+        rows_ok = R[rows].sum(axis=1) >= 2
+        cols_ok = R[:, cols].sum(axis=0) >= 2
+        rr = np.arange(m)[:, None]
+        cc = rr + d[None, :]
+        inside = (cc >= 0) & (cc < n)
+        count = np.where(inside, R[rr, np.clip(cc, 0, n - 1)], False).sum(axis=0)
+    dk = d[(count >= 2)]
+    rows, cols = rows[rows_ok], cols[cols_ok]
     return {"V": rows[(rows - r0) % k == 0],
             "U": cols[(cols - c0) % k == 0],
-            "W": d[(d - (c0 - r0)) % k == 0]}
+            "W": dk[(dk - (c0 - r0)) % k == 0]}
 
 
-def polyline_nodes(m, n, family, index):
-    """(r, c) arrays of the inner vertices of one polyline, in order."""
+def polyline_nodes(m, n, family, index, trim=None):
+    """(r, c) arrays of the inner vertices of one polyline, in order (only those
+    inside the ``trim`` region if one is given)."""
     if family == "V":
         c = np.arange(1, n - 1)
-        return np.full_like(c, index), c
-    if family == "U":
+        r, c = np.full_like(c, index), c
+    elif family == "U":
         r = np.arange(1, m - 1)
-        return r, np.full_like(r, index)
-    r = np.arange(max(1, 1 - index), min(m - 2, n - 2 - index) + 1)
-    return r, r + index
+        r, c = r, np.full_like(r, index)
+    else:
+        r = np.arange(max(1, 1 - index), min(m - 2, n - 2 - index) + 1)
+        c = r + index
+    if trim:
+        keep = region_mask(m, n, trim)[r, c]
+        r, c = r[keep], c[keep]
+    return r, c
+
+
+def slat_id(family, index):
+    """``"V12"``, ``"U07"``, ``"W-3"``."""
+    return f"{family}{int(index):02d}" if family != "W" else f"W{int(index)}"
 
 
 def _tangents(X):
@@ -154,7 +244,8 @@ def ribbon(X, wdir, tdir, width, thickness=0.0):
     return V, np.concatenate(sides + [caps], axis=0)
 
 
-def extract_slats(P, kind, every=1, width=0.05, thickness=0.0, normals=None, r0=None, c0=None):
+def extract_slats(P, kind, every=1, width=0.05, thickness=0.0, normals=None, r0=None, c0=None,
+                  trim=None):
     """Slats of web ``P`` (m, n, 3) of ``kind``.
 
     Parameters
@@ -168,7 +259,9 @@ def extract_slats(P, kind, every=1, width=0.05, thickness=0.0, normals=None, r0=
     normals : array, optional
         Vertex normals, (m, n, 3) or (K, 3) (see :func:`inner_normals`).
     r0, c0 : int, optional
-        A kept row and column (default: centred).
+        A kept row and column (default: centred, or the trim's lower bounds).
+    trim : str or dict, optional
+        Keep only a range of each family (see :func:`parse_trim`).
 
     Returns
     -------
@@ -186,14 +279,15 @@ def extract_slats(P, kind, every=1, width=0.05, thickness=0.0, normals=None, r0=
     if not (np.isfinite(thickness) and thickness >= 0):
         raise InputError(f"slat thickness must not be negative, not {thickness!r}")
     m, n, _ = P.shape
-    lines = kept_lines(m, n, every, r0, c0)
+    trim = parse_trim(trim)
+    lines = kept_lines(m, n, every, r0, c0, trim)
     N = inner_normals(P, kind, normals)
     types = W.KINDS[kind]
     out = {}
     for fam in W.FAMILIES:
         slats = []
         for idx in lines[fam]:
-            r, c = polyline_nodes(m, n, fam, int(idx))
+            r, c = polyline_nodes(m, n, fam, int(idx), trim)
             X = P[r, c]
             nv = N[r, c]
             t = _tangents(X)
@@ -203,7 +297,7 @@ def extract_slats(P, kind, every=1, width=0.05, thickness=0.0, normals=None, r0=
             else:
                 wdir, tdir = nv, -across
             V, F = ribbon(X, wdir, tdir, float(width), float(thickness))
-            sid = f"{fam}{int(idx):02d}" if fam != "W" else f"W{int(idx)}"
+            sid = slat_id(fam, idx)
             length = float(np.linalg.norm(np.diff(X, axis=0), axis=1).sum())
             slats.append(Slat(sid, fam, types[fam], r * n + c, X, wdir, V, F, length))
         out[fam] = slats

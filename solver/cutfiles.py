@@ -1,0 +1,143 @@
+"""Cut files for a :class:`solver.fabricate.Fabrication`: CSV, SVG, DXF, JSON text.
+
+All writers return **text** (nothing touches the disk here; the command line
+writes every file only after all of them were built, so bad input leaves no
+partial output).
+
+Layout of the cut sheets (SVG and DXF alike): every flat slat on its own row,
+in slats.csv order (V, U, W, by index), rows stacked with a gap of
+max(5 mm, width); each slat's chord runs along +x from x = 0. Coordinates are
+millimetres at true scale: scene units x ``unit_scale`` (metres per unit) x
+1000. Per slat: the closed outline, one mark across the slat at every node
+station (the ruling there) and its id as a label at the start.
+
+* slats.svg: ``<g class="slat" data-slat=ID data-length-mm=L data-nodes=K>``
+  holding one ``<polygon class="outline">``, K ``<line class="node">`` and one
+  ``<text>``; the root's width/height are in mm and the viewBox in mm (y down).
+* slats.dxf: AutoCAD R12 (AC1009) ASCII, y up: per slat a closed POLYLINE
+  (layer OUTLINE), a LINE per node mark (layer NODES), a TEXT label (layer
+  LABELS). Units: millimetres ($INSUNITS 4).
+"""
+from __future__ import annotations
+
+import json
+from xml.sax.saxutils import escape
+
+import numpy as np
+
+SLATS_HEADER = "slat,family,type,length,width,deviation,stress,pass"
+NODES_HEADER = "node,slats,stations,angles,row,col,x,y,z,shifted_stations"
+
+
+def _g(x):
+    return f"{float(x):.9g}"
+
+
+def slats_csv(fab):
+    rows = [SLATS_HEADER]
+    for s in fab.slats:
+        stress = "" if s.stress_MPa is None else _g(s.stress_MPa)
+        ok = "" if s.passed is None else ("true" if s.passed else "false")
+        rows.append(",".join([s.id, s.family, s.type, _g(s.length), _g(s.width), _g(s.deviation), stress, ok]))
+    return "\n".join(rows) + "\n"
+
+
+def nodes_csv(fab, P):
+    X = np.asarray(P, float)
+    rows = [NODES_HEADER]
+    for nd in fab.nodes:
+        p = X[nd.r, nd.c]
+        rows.append(",".join([nd.id, ";".join(nd.slats), ";".join(_g(s) for s in nd.stations),
+                              ";".join(f"{a:.6g}" for a in nd.angles), str(nd.r), str(nd.c),
+                              _g(p[0]), _g(p[1]), _g(p[2]), ";".join(nd.shifted)]))
+    return "\n".join(rows) + "\n"
+
+
+def report_json(fab):
+    def clean(x):
+        if isinstance(x, dict):
+            return {k: clean(v) for k, v in x.items()}
+        if isinstance(x, (list, tuple)):
+            return [clean(v) for v in x]
+        if isinstance(x, np.generic):
+            x = x.item()
+        if isinstance(x, float) and not np.isfinite(x):
+            return None
+        return x
+    return json.dumps(clean(fab.report()), indent=1) + "\n"
+
+
+def layout(fab):
+    """Per slat (outline (2k, 2), node marks list of ((x, y), (x, y)), label
+    anchor (x, y)) in mm, y up, plus the sheet size (W, H) in mm."""
+    mm = fab.unit_scale * 1000.0
+    gap = max(5.0, fab.width * mm)
+    y = gap
+    items = []
+    wmax = 0.0
+    for s in fab.slats:
+        O = s.outline * mm
+        k = len(s.centre)
+        lo, hi = O[:, 1].min(), O[:, 1].max()
+        dy = y - lo
+        O = O + [gap, dy]
+        a, b = O[:k], O[2 * k - 1 - np.arange(k)]
+        marks = [(tuple(a[p]), tuple(b[p])) for p in s.node_pos]
+        label = (gap, hi + dy + 0.3 * gap)
+        items.append((s, O, marks, label))
+        wmax = max(wmax, O[:, 0].max())
+        y = hi + dy + 1.5 * gap
+    return items, (wmax + gap, y)
+
+
+def slats_svg(fab):
+    items, (Wd, H) = layout(fab)
+    mm = fab.unit_scale * 1000.0
+    fs = max(3.0, min(12.0, 0.4 * max(5.0, fab.width * mm)))
+    out = ['<?xml version="1.0" encoding="UTF-8"?>',
+           f'<svg xmlns="http://www.w3.org/2000/svg" version="1.1" width="{Wd:.3f}mm" height="{H:.3f}mm" '
+           f'viewBox="0 0 {Wd:.3f} {H:.3f}">',
+           '<style>.outline{fill:none;stroke:#000;stroke-width:0.2}.node{stroke:#d00;stroke-width:0.2}'
+           f'text{{font-family:sans-serif;font-size:{fs:.2f}px}}</style>']
+    for s, O, marks, (lx, ly) in items:
+        pts = " ".join(f"{x:.4f},{H - yy:.4f}" for x, yy in O)
+        out.append(f'<g class="slat" id="slat-{escape(s.id)}" data-slat="{escape(s.id)}" '
+                   f'data-length-mm="{s.length * mm:.6f}" data-nodes="{len(marks)}">')
+        out.append(f'<polygon class="outline" points="{pts}"/>')
+        for (x1, y1), (x2, y2) in marks:
+            out.append(f'<line class="node" x1="{x1:.4f}" y1="{H - y1:.4f}" x2="{x2:.4f}" y2="{H - y2:.4f}"/>')
+        out.append(f'<text x="{lx:.3f}" y="{H - ly:.3f}">{escape(s.id)} {s.length * mm:.1f} mm</text>')
+        out.append("</g>")
+    out.append("</svg>")
+    return "\n".join(out) + "\n"
+
+
+def slats_dxf(fab):
+    items, _ = layout(fab)
+    mm = fab.unit_scale * 1000.0
+    h = max(2.5, min(10.0, 0.4 * max(5.0, fab.width * mm)))
+    L = ["0", "SECTION", "2", "HEADER", "9", "$ACADVER", "1", "AC1009", "9", "$INSUNITS", "70", "4",
+         "0", "ENDSEC", "0", "SECTION", "2", "ENTITIES"]
+
+    def f(x):
+        return f"{float(x):.6f}"
+    for s, O, marks, (lx, ly) in items:
+        L += ["0", "POLYLINE", "8", "OUTLINE", "66", "1", "10", "0.0", "20", "0.0", "30", "0.0", "70", "1"]
+        for x, y in O:
+            L += ["0", "VERTEX", "8", "OUTLINE", "10", f(x), "20", f(y), "30", "0.0"]
+        L += ["0", "SEQEND", "8", "OUTLINE"]
+        for (x1, y1), (x2, y2) in marks:
+            L += ["0", "LINE", "8", "NODES", "10", f(x1), "20", f(y1), "30", "0.0",
+                  "11", f(x2), "21", f(y2), "31", "0.0"]
+        L += ["0", "TEXT", "8", "LABELS", "10", f(lx), "20", f(ly), "30", "0.0", "40", f(h), "1", s.id]
+    L += ["0", "ENDSEC", "0", "EOF"]
+    return "\n".join(L) + "\n"
+
+
+FILES = ("slats.csv", "nodes.csv", "slats.svg", "slats.dxf", "report.json")
+
+
+def all_files(fab, P):
+    """{file name: text} for the five outputs."""
+    return {"slats.csv": slats_csv(fab), "nodes.csv": nodes_csv(fab, P), "slats.svg": slats_svg(fab),
+            "slats.dxf": slats_dxf(fab), "report.json": report_json(fab)}

@@ -1,0 +1,550 @@
+"""Fabrication data for a gridshell: flat slats, node schedule, checks (no bpy).
+
+Input: a web ``P`` (m, n, 3) in scene units and its kind; the slats are those
+of :func:`solver.slats.extract_slats` (inner vertices, every k-th polyline,
+optional trim). Everything below is in scene units unless a name says
+otherwise (``*_mm``, ``*_MPa``, angles in degrees).
+
+Development (flat outline of one slat)
+--------------------------------------
+A slat is a ribbon along its centre line X (k, 3) with unit width directions
+w (k, 3): ``unit(n x t)`` for a geodesic slat tangent to the surface, ``n``
+for an asymptotic lamella normal to it, ``n`` the web's normal at each vertex
+(the minimized auxiliary normal, never the polyline's Frenet frame). At vertex
+i the ribbon's plane is span(t_i, w_i), with unit normal b_i = unit(t_i x w_i).
+
+The flat slat is the plane curve with the **same edge lengths** (so the same
+arc length and the same node stations) and, at every inner vertex, the same
+**geodesic turning angle relative to the ribbon**: the signed angle, about
+b_i, between the two edges projected into the ribbon's plane. This is the
+discrete form of developing the developable strip tangent to the ribbon
+along its centre line: the geodesic curvature of a curve on a surface is
+intrinsic, so it is what survives the unrolling. Each ruling is laid down at
+its 3D angle to the centre line (the angle between t_i and w_i in the ribbon
+plane, 90 degrees for tangent slats), so the width direction is kept too.
+A geodesic has zero geodesic curvature, and an asymptotic curve has the
+surface normal as binormal (its osculating plane is the tangent plane), so
+the lamella plane span(t, n) is its rectifying plane, in which it does not
+turn: on an exact web both develop straight. (With the Frenet binormal in
+place of n every curve would develop straight; that is why n must come from
+the web.)
+
+The flat centre line is placed with its first vertex at (0, 0) and its last
+on the +x axis. **Deviation** (the buildability figure): the largest distance
+of a flat centre line vertex from that chord, in scene units; divided by the
+width it is ``deviation_fraction``.
+
+Bending and twist
+-----------------
+At each inner vertex the discrete curvature vector is
+kappa = 2 (e+ / |e+| - e- / |e-|) / (|e-| + |e+|). A tangent slat bends about
+its weak axis by the normal curvature kappa . n; a lamella by the geodesic
+curvature kappa . unit(n x t) (its thin direction is across the surface).
+The twist rate is the geodesic torsion: per edge, the signed rotation of n
+about the edge divided by the edge length. With a material (E in GPa,
+allowable stress in MPa) and a thickness t, the peak bending stress is
+E |kappa_weak|_max t / 2 (kappa t is unitless, so the unit scale cancels)
+and a slat passes when it is at most the allowable stress.
+
+Node schedule
+-------------
+A node is an inner vertex on at least two kept slats. Its slats are listed
+in the cyclic order around the node, V, W, U (lattice steps (0, 1), (1, 1),
+(1, 0)); ``stations`` is each slat's arc length at the node; ``angles`` are
+the sector angles in the tangent plane between consecutive slats, V to W, W to
+U and U to the reversed V (they add up to 180 degrees); a node of two slats
+has one angle, between their directions of increasing index.
+
+Half-spacing shift (paper §1: one family shifted by half a node spacing, so
+only two slats cross at a node): ``shift="W"`` (or "V", "U") moves every slat
+of that family by k/2 lattice steps (c + k/2 for U and W, r + k/2 for V; half
+steps interpolated bilinearly in the web). Per node, ``shifted_stations``
+gives for each unshifted slat the station where it meets the shifted copy of
+the node's slat of that family, and for the shifted family ``a/b``: the
+stations along the shifted copy of its crossings with the node's other two
+slats (measured from the shifted copy's point level with the slat's start).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import slats as SL
+from . import web as W
+from .errors import InputError
+
+TYPE_NAMES = {"G": "tangential", "A": "upright"}
+CYCLIC = ("V", "W", "U")
+
+
+def _unit(v):
+    L = np.linalg.norm(v, axis=-1, keepdims=True)
+    return np.divide(v, L, out=np.zeros_like(v), where=L > 0)
+
+
+def _signed_angle(a, b, axis):
+    """Signed angle from a to b about axis (rows), radians."""
+    return np.arctan2(np.einsum("ij,ij->i", np.cross(a, b), axis), np.einsum("ij,ij->i", a, b))
+
+
+def _proj(v, nrm):
+    return v - np.einsum("ij,ij->i", v, nrm)[:, None] * nrm
+
+
+def tangents(X):
+    """Unit tangents (k, 3): central differences, one-sided at the ends."""
+    t = np.empty_like(X)
+    t[1:-1] = X[2:] - X[:-2]
+    t[0] = X[1] - X[0]
+    t[-1] = X[-1] - X[-2]
+    return _unit(t)
+
+
+def develop(X, wdir, width):
+    """Unroll one ribbon.
+
+    X (k, 3) centre line, wdir (k, 3) unit width directions, width > 0.
+    Returns (centre (k, 2), outline (2k, 2), stations (k,)): the flat centre
+    line (first vertex at the origin, last on +x), the closed outline (edge
+    a_0 .. a_{k-1} then edge b_{k-1} .. b_0, a = centre - w/2, b = centre + w/2
+    along the flat width direction) and the arc length at every vertex.
+    """
+    X = np.asarray(X, float)
+    k = len(X)
+    e = np.diff(X, axis=0)
+    ell = np.linalg.norm(e, axis=1)
+    stations = np.r_[0.0, np.cumsum(ell)]
+    t = tangents(X)
+    b = _unit(np.cross(t, wdir))
+    # turning of the centre line in the ribbon plane, at inner vertices
+    phi = np.zeros(k)
+    if k > 2:
+        bi = b[1:-1]
+        phi[1:-1] = _signed_angle(_proj(e[:-1], bi), _proj(e[1:], bi), bi)
+    theta = np.cumsum(phi[:-1])  # heading of edge j: sum of turns at vertices 1..j
+    C = np.zeros((k, 2))
+    C[1:] = np.cumsum(ell[:, None] * np.stack([np.cos(theta), np.sin(theta)], axis=1), axis=0)
+    # ruling angle: heading of the incoming (or first) edge + (edge -> t) + (t -> w)
+    ein = np.vstack([e[:1], e])[:k]  # edge before vertex i (edge 0 at i = 0)
+    hin = np.r_[theta[:1], theta][:k]
+    beta = _signed_angle(_proj(ein, b), t, b)
+    alpha = _signed_angle(t, wdir, b)
+    psi = hin + beta + alpha
+    D = np.stack([np.cos(psi), np.sin(psi)], axis=1)
+    # place: chord along +x
+    chord = C[-1] - C[0]
+    ang = np.arctan2(chord[1], chord[0])
+    R = np.array([[np.cos(ang), np.sin(ang)], [-np.sin(ang), np.cos(ang)]])
+    C = C @ R.T
+    D = D @ R.T
+    a = C - 0.5 * width * D
+    bb = C + 0.5 * width * D
+    outline = np.vstack([a, bb[::-1]])
+    return C, outline, stations
+
+
+def bending_twist(X, nrm, typ):
+    """Weak-axis curvature (k,) (0 at the ends) and twist rate (k-1,) per edge.
+
+    nrm (k, 3) unit web normals; typ "G" (tangent slat: kappa . n) or "A"
+    (lamella: kappa . unit(n x t)). Signs follow n; callers use magnitudes.
+    """
+    X = np.asarray(X, float)
+    k = len(X)
+    e = np.diff(X, axis=0)
+    ell = np.linalg.norm(e, axis=1)
+    eh = e / ell[:, None]
+    kap = np.zeros((k, 3))
+    if k > 2:
+        kap[1:-1] = 2.0 * (eh[1:] - eh[:-1]) / (ell[:-1] + ell[1:])[:, None]
+    if typ == "G":
+        axis = nrm
+    else:
+        axis = _unit(np.cross(nrm, tangents(X)))
+    weak = np.einsum("ij,ij->i", kap, axis)
+    twist = _signed_angle(_proj(nrm[:-1], eh), _proj(nrm[1:], eh), eh) / ell
+    return weak, twist
+
+
+@dataclass
+class FlatSlat:
+    """One developed slat.
+
+    id, family, type ("tangential" / "upright"); vertices: (k,) flat web vertex
+    indices r*n + c along it; centre (k, 2), outline (2k, 2) flat geometry;
+    stations (k,) arc length per vertex; node_pos: indices into the slat's
+    vertices that are nodes (increasing); length; width; deviation (scene
+    units) and deviation_fraction (of the width); bending (k,) weak-axis
+    curvature, twist (k-1,) twist rate, per scene unit; stress_MPa / passed:
+    None without a material.
+    """
+
+    id: str
+    family: str
+    type: str
+    index: int
+    vertices: np.ndarray
+    centre: np.ndarray
+    outline: np.ndarray
+    stations: np.ndarray
+    length: float
+    width: float
+    deviation: float
+    deviation_fraction: float
+    bending: np.ndarray
+    twist: np.ndarray
+    node_pos: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
+    stress_MPa: float | None = None
+    passed: bool | None = None
+
+    @property
+    def node_stations(self):
+        return self.stations[self.node_pos]
+
+    @property
+    def overhangs(self):
+        """(start, end): slat length before the first and after the last node."""
+        if not len(self.node_pos):
+            return (self.length, 0.0)
+        s = self.node_stations
+        return (float(s[0]), float(self.length - s[-1]))
+
+
+@dataclass
+class Node:
+    """id "N12_07" (row, column); r, c; slats: ids in V, W, U order;
+    stations: one per slat; angles: sector angles in degrees (3 or 1);
+    shifted: strings per slat (empty without a shift)."""
+
+    id: str
+    r: int
+    c: int
+    slats: list
+    stations: list
+    angles: list
+    shifted: list = field(default_factory=list)
+
+
+def parse_material(spec):
+    """``"E_GPa,sigma_MPa"`` (or a 2-sequence) -> (E_GPa, sigma_MPa), both > 0;
+    None / "" -> None. InputError for anything else."""
+    if spec is None or (isinstance(spec, str) and not spec.strip()):
+        return None
+    if isinstance(spec, str):
+        parts = spec.split(",")
+    else:
+        parts = list(spec)
+    try:
+        if len(parts) != 2:
+            raise ValueError
+        E, s = float(parts[0]), float(parts[1])
+    except (TypeError, ValueError):
+        raise InputError(f"malformed material {spec!r}: give E_GPa,sigma_MPa, e.g. 11,24") from None
+    if not (np.isfinite(E) and np.isfinite(s) and E > 0 and s > 0):
+        raise InputError(f"material {spec!r}: Young's modulus and allowable stress must be positive numbers")
+    return E, s
+
+
+def _family_tangents(P):
+    """Unit tangents (m, n, 3) of each family at the interior vertices (central)."""
+    out = {}
+    m, n, _ = P.shape
+    for f, (dr, dc) in W.STEP.items():
+        T = np.zeros_like(P)
+        T[1:-1, 1:-1] = P[1 + dr:m - 1 + dr, 1 + dc:n - 1 + dc] - P[1 - dr:m - 1 - dr, 1 - dc:n - 1 - dc]
+        out[f] = _unit(T)
+    return out
+
+
+def slat_spacing(P, lines, trim, every, families):
+    """Smallest distance between neighbouring kept slats of the given families
+    (distance of the neighbour's vertex from the slat's tangent line at the
+    same lattice position); inf where no family has two neighbouring slats."""
+    m, n, _ = P.shape
+    R = SL.region_mask(m, n, trim)
+    T = _family_tangents(P)
+    r, c = np.meshgrid(np.arange(m), np.arange(n), indexing="ij")
+    best = np.inf
+    k = int(every)
+    for f in families:
+        kept = set(int(i) for i in lines[f])
+        if f == "V":
+            idx, step = r, (k, 0)
+        elif f == "U":
+            idx, step = c, (0, k)
+        else:
+            idx, step = c - r, (0, k)
+        r2, c2 = r + step[0], c + step[1]
+        ok = R & (r2 < m) & (c2 < n)
+        ok &= np.isin(idx, list(kept)) & np.isin(idx + k, list(kept))
+        if not ok.any():
+            continue
+        ok2 = np.zeros_like(ok)
+        ok2[ok] = R[r2[ok], c2[ok]]
+        if not ok2.any():
+            continue
+        d = P[r2[ok2], c2[ok2]] - P[ok2]
+        t = T[f][ok2]
+        dist = np.linalg.norm(_proj(d, t), axis=1)
+        best = min(best, float(dist.min()))
+    return best
+
+
+def _lattice_point(P, r, c):
+    """Bilinear interpolation of the web at fractional (r, c), None outside."""
+    m, n, _ = P.shape
+    if not (0 <= r <= m - 1 and 0 <= c <= n - 1):
+        return None
+    r0, c0 = min(int(np.floor(r)), m - 2), min(int(np.floor(c)), n - 2)
+    fr, fc = r - r0, c - c0
+    return ((1 - fr) * ((1 - fc) * P[r0, c0] + fc * P[r0, c0 + 1])
+            + fr * ((1 - fc) * P[r0 + 1, c0] + fc * P[r0 + 1, c0 + 1]))
+
+
+def _line_rc(fam, idx, tau):
+    """Lattice point (r, c) of line ``fam`` with index idx at parameter tau
+    (V: c = tau, U and W: r = tau)."""
+    if fam == "V":
+        return idx, tau
+    if fam == "U":
+        return tau, idx
+    return tau, tau + idx
+
+
+def _tau(fam, r, c):
+    return c if fam == "V" else r
+
+
+def _crossing(f1, i1, f2, i2):
+    """(r, c) where line f1 = i1 meets line f2 = i2 (families differ)."""
+    eq = {"V": (1.0, 0.0), "U": (0.0, 1.0), "W": (-1.0, 1.0)}  # a r + b c = idx
+    A = np.array([eq[f1], eq[f2]])
+    r, c = np.linalg.solve(A, [i1, i2])
+    return float(r), float(c)
+
+
+def _shifted_line_station(P, fam, idx, tau_start, tau):
+    """Arc length along the (interpolated) lattice line fam = idx from
+    tau_start to tau (either direction; sign follows tau - tau_start)."""
+    lo, hi = sorted((tau_start, tau))
+    ts = np.r_[lo, np.arange(np.floor(lo) + 1, np.ceil(hi)), hi] if hi > lo else np.array([lo])
+    pts = [_lattice_point(P, *_line_rc(fam, idx, t)) for t in ts]
+    if any(p is None for p in pts):
+        return None
+    pts = np.array(pts)
+    s = float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum()) if len(pts) > 1 else 0.0
+    return s if tau >= tau_start else -s
+
+
+@dataclass
+class Fabrication:
+    """Everything ``fabricate`` computes; see :func:`fabricate`."""
+
+    kind: str
+    rows: int
+    cols: int
+    every: int
+    trim: dict
+    width: float
+    thickness: float
+    material: tuple | None
+    unit_scale: float
+    shift: str | None
+    spacing: float
+    slats: list
+    nodes: list
+    checks: dict
+
+    def report(self):
+        """The report.json dictionary."""
+        fam_count = {f: sum(1 for s in self.slats if s.family == f) for f in W.FAMILIES}
+        fam_len = {f: float(sum(s.length for s in self.slats if s.family == f)) for f in W.FAMILIES}
+        worst = max(self.slats, key=lambda s: s.deviation) if self.slats else None
+        stressed = [s for s in self.slats if s.stress_MPa is not None]
+        wst = max(stressed, key=lambda s: s.stress_MPa) if stressed else None
+        failures = [s.id for s in self.slats if s.passed is False]
+        return {
+            "kind": self.kind, "rows": self.rows, "cols": self.cols, "every": self.every,
+            "trim": {f: list(v) for f, v in self.trim.items()},
+            "width": self.width, "thickness": self.thickness,
+            "material": None if self.material is None else
+            {"E_GPa": self.material[0], "sigma_MPa": self.material[1]},
+            "unit_scale": self.unit_scale, "shift": self.shift, "slat_spacing": self.spacing,
+            "counts": {"slats": len(self.slats), "nodes": len(self.nodes), **fam_count},
+            "total_length": {**fam_len, "all": float(sum(fam_len.values()))},
+            "worst_deviation": None if worst is None else
+            {"slat": worst.id, "deviation": worst.deviation, "fraction_of_width": worst.deviation_fraction},
+            "worst_stress": None if wst is None else {"slat": wst.id, "stress_MPa": wst.stress_MPa},
+            "failures": failures,
+            "checks": self.checks,
+            "slats": [{
+                "slat": s.id, "family": s.family, "type": s.type, "length": s.length,
+                "deviation": s.deviation, "deviation_fraction": s.deviation_fraction,
+                "nodes": int(len(s.node_pos)), "overhangs": list(s.overhangs),
+                "max_bending_curvature": float(np.abs(s.bending).max()) if len(s.bending) else 0.0,
+                "max_twist_rate": float(np.abs(s.twist).max()) if len(s.twist) else 0.0,
+                "stress_MPa": s.stress_MPa, "pass": s.passed} for s in self.slats],
+        }
+
+
+def fabricate(P, kind, every=1, trim=None, width=None, thickness=None, material=None,
+              unit_scale=1.0, normals=None, shift=None, r0=None, c0=None, check=True):
+    """Flat slats, node schedule and checks of web ``P`` (m, n, 3).
+
+    every : keep every k-th polyline (see :mod:`solver.slats`).
+    trim : "V:2:30,U:3:20,W:-5:5" or {family: (lo, hi)}.
+    width : slat width (scene units), > 0 and below the spacing of the
+        tangent slats; default a quarter of that spacing.
+    thickness : (scene units) default width / 10.
+    material : "E_GPa,sigma_MPa" or (E_GPa, sigma_MPa), optional.
+    unit_scale : metres per scene unit (only for the cut files).
+    normals : web normals (see :func:`solver.slats.inner_normals`).
+    shift : None or the family "V", "U" or "W" shifted by half a node spacing.
+    check : run the flipped-face and self-intersection checks.
+
+    Raises InputError (one line) for bad parameters, before any output.
+    """
+    from . import meshcheck
+
+    try:
+        kind = W.check_kind(kind)
+    except ValueError as exc:
+        raise InputError(str(exc)) from None
+    P = np.asarray(P, float)
+    if P.ndim != 3 or P.shape[2] != 3:
+        raise InputError(f"a web has shape (rows, cols, 3), not {P.shape}")
+    if not np.all(np.isfinite(P)):
+        raise InputError("the web has NaN or infinite coordinates")
+    m, n, _ = P.shape
+    try:
+        k = int(every)
+        ok = k == every and k >= 1
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
+        raise InputError(f"--every must be a whole number of at least 1, not {every!r}")
+    if not (np.isfinite(unit_scale) and unit_scale > 0):
+        raise InputError(f"unit scale must be a positive number of metres per unit, not {unit_scale!r}")
+    trim = SL.parse_trim(trim)
+    mat = parse_material(material)
+    if shift is not None:
+        shift = str(shift).upper()
+        if shift not in W.FAMILIES:
+            raise InputError(f"shift family {shift!r} is not V, U or W")
+    lines = SL.kept_lines(m, n, k, r0, c0, trim)
+    inner_r = m - 2
+    for f, what in (("V", "rows"), ("U", "columns")):
+        if len(lines[f]) < 2:
+            have = inner_r if f == "V" else n - 2
+            if trim:
+                spec = ",".join(f"{g}:{lo}:{hi}" for g, (lo, hi) in trim.items())
+                raise InputError(f"the trim {spec} with every={k} keeps {len(lines[f])} {f} {what} of this "
+                                 f"{m} x {n} web: at least 2 are needed")
+            raise InputError(f"every={k} keeps {len(lines[f])} {f} {what}: the web has {have} inner "
+                             f"{what}, at least {k + 1} are needed for two kept {what} of every {k}")
+    types = W.KINDS[kind]
+    tang = [f for f in W.FAMILIES if types[f] == "G"]
+    spacing = slat_spacing(P, lines, trim, k, tang)
+    if width is None:
+        if not np.isfinite(spacing):
+            raise InputError("cannot choose a slat width: give --width")
+        width = 0.25 * spacing
+    if not (np.isfinite(width) and width > 0):
+        raise InputError(f"slat width must be a positive number, not {width!r}")
+    if width >= spacing:
+        raise InputError(f"slat width {width:g} is not below the spacing of the tangential slats "
+                         f"({spacing:.4g} scene units): neighbouring slats would overlap")
+    if thickness is None:
+        thickness = width / 10.0
+    if not (np.isfinite(thickness) and thickness > 0):
+        raise InputError(f"slat thickness must be a positive number, not {thickness!r}")
+
+    ex = SL.extract_slats(P, kind, every=k, width=width, normals=normals, r0=r0, c0=c0, trim=trim)
+    N = SL.inner_normals(P, kind, normals).reshape(-1, 3)
+    flat = []
+    for fam in W.FAMILIES:
+        for s in ex[fam]:
+            C, O, st = develop(s.centerline, s.width_dir, width)
+            dev = float(np.abs(C[:, 1]).max())
+            bend, tw = bending_twist(s.centerline, N[s.nodes], s.type)
+            idx = int(s.id[1:])
+            fs = FlatSlat(s.id, fam, TYPE_NAMES[s.type], idx, np.asarray(s.nodes), C, O, st,
+                          float(st[-1]), float(width), dev, dev / width, bend, tw)
+            if mat is not None:
+                E, allow = mat
+                sig = float(E * 1e3 * np.abs(bend).max() * thickness / 2.0)
+                fs.stress_MPa, fs.passed = sig, bool(sig <= allow)
+            flat.append(fs)
+
+    # nodes: vertices on >= 2 slats
+    owners = {}
+    for j, s in enumerate(flat):
+        for p, v in enumerate(s.vertices.tolist()):
+            owners.setdefault(v, []).append((j, p))
+    node_v = sorted(v for v, o in owners.items() if len(o) >= 2)
+    pos = {j: [] for j in range(len(flat))}
+    order = {f: i for i, f in enumerate(CYCLIC)}
+    nodes = []
+    for v in node_v:
+        r, c = divmod(v, n)
+        own = sorted(owners[v], key=lambda jp: order[flat[jp[0]].family])
+        for j, p in own:
+            pos[j].append(p)
+        nv = N[v]
+        dirs = []
+        for j, p in own:
+            s = flat[j]
+            X = P.reshape(-1, 3)[s.vertices]
+            t = X[min(p + 1, len(X) - 1)] - X[max(p - 1, 0)]
+            t = t - np.dot(t, nv) * nv
+            dirs.append(t / np.linalg.norm(t))
+        def ang(a, b):
+            return float(np.degrees(np.arccos(np.clip(np.dot(a, b), -1.0, 1.0))))
+        if len(dirs) == 3:
+            angles = [ang(dirs[0], dirs[1]), ang(dirs[1], dirs[2]), ang(dirs[2], -dirs[0])]
+        else:
+            angles = [ang(dirs[0], dirs[1])]
+        nodes.append(Node(f"N{r:02d}_{c:02d}", r, c, [flat[j].id for j, _ in own],
+                          [float(flat[j].stations[p]) for j, p in own], angles))
+    for j, s in enumerate(flat):
+        s.node_pos = np.array(sorted(pos[j]), int)
+
+    if shift is not None:
+        _shift_stations(P, flat, nodes, shift, k)
+
+    checks = meshcheck.check_web(P) if check else {"flipped_faces": [], "self_intersections": []}
+    return Fabrication(kind, m, n, k, trim, float(width), float(thickness), mat, float(unit_scale),
+                       shift, float(spacing), flat, nodes, checks)
+
+
+def _shift_stations(P, flat, nodes, S, k):
+    """Fill Node.shifted (see the module docstring)."""
+    by_id = {s.id: s for s in flat}
+    half = k / 2.0
+    for nd in nodes:
+        fams = [by_id[i].family for i in nd.slats]
+        if S not in fams:
+            nd.shifted = ["" for _ in nd.slats]
+            continue
+        sl_S = by_id[nd.slats[fams.index(S)]]
+        j2 = sl_S.index + half
+        tau0_S = _tau(S, *divmod(int(sl_S.vertices[0]), P.shape[1]))
+        out = []
+        for sid, f in zip(nd.slats, fams):
+            s = by_id[sid]
+            if f != S:
+                r, c = _crossing(f, s.index, S, j2)
+                taus = np.array([_tau(f, *divmod(int(v), P.shape[1])) for v in s.vertices], float)
+                t = _tau(f, r, c)
+                out.append(f"{float(np.interp(t, taus, s.stations)):.9g}" if taus[0] <= t <= taus[-1] else "")
+            else:
+                vals = []
+                for sid2, f2 in zip(nd.slats, fams):
+                    if f2 == S:
+                        continue
+                    r, c = _crossing(S, j2, f2, by_id[sid2].index)
+                    st = _shifted_line_station(P, S, j2, tau0_S, _tau(S, r, c))
+                    vals.append("" if st is None else f"{st:.9g}")
+                out.append("/".join(vals))
+        nd.shifted = out
