@@ -228,6 +228,22 @@ class WebSession:
     def grow(self, rows: int):
         return list(self.grow_steps(rows))
 
+    # ------------------------------------------------------------- dragging
+    def drag_step(self, pinned, targets, **kw):
+        """One drag step (:func:`solver.drag.drag_step`): pinned vertex ids and
+        targets ({vertex: point} or (ids, points)) -> the updated web, also
+        stored in ``self.P``. Keyword arguments as :class:`solver.drag.Drag`."""
+        from . import drag as DR
+
+        return DR.drag_step(self, pinned, targets, **kw)
+
+    def start_drag(self, vertex, pinned=(), **kw):
+        """A :class:`solver.drag.Drag` on this web (press); its ``move``,
+        ``commit`` and ``cancel`` update this session."""
+        from . import drag as DR
+
+        return DR.Drag(self, vertex, pinned, **kw)
+
     # ------------------------------------------------------------ reporting
     def evaluate(self, diagonal="main") -> EN.Evaluation:
         return EN.evaluate(self.P, self.kind, diagonal)

@@ -1,0 +1,227 @@
+"""Isometric editing of GGG webs (paper §4, Eq. 24) and Polish.
+
+Geodesics map to geodesics under isometries, so a GGG web deformed
+isometrically stays (nearly) a GGG web. Following Jiang et al. 2020
+("Quad-mesh based isometric mappings and developable surfaces"), the first
+fundamental form of every quad (v0, v1, v2, v3) is held in its diagonal
+frame: both squared diagonal lengths and their dot product keep the values
+they had when the drag started,
+
+    r02 = |v0 - v2|^2 - L02^2,   r13 = |v1 - v3|^2 - L13^2,
+    rd  = (v0 - v2) . (v1 - v3) - D,
+
+with L02, L13 and D captured *per face* (the paper's code uses face 0's D for
+every face, reference-spec P10). No auxiliary variables are needed. Residuals
+are measured in the web's reference length L, like the rest of the solver, so
+they are unit-free and carry weight ``w_iso`` as E_c carries 1:
+
+    E = w_iso E_iso + λ_target E_ver + λ_fair E_fair (+ λ_appro E_appro).
+
+Eq. 24 drops E_appro; the drag tool keeps it unless the first strip's
+approximation is switched off (paper Fig. 13 a-b).
+
+:class:`IsoSolver` is a :class:`solver.optimize.Solver` whose web term is
+E_iso: the same linear terms (fairness, approximation, targets, guide), the
+same step rules ('gn', 'lm'), ``set_targets`` and ``step``; its linear system
+has the pattern of the quads (each quad's 4 vertices) and the fairness
+neighbours, fixed once. :func:`polish` returns a web to an accurate GGG web
+with the full energy afterwards.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from . import energy as EN
+from . import linsys
+from . import optimize as OPT
+from . import web as W
+from .errors import InputError
+
+#: Default isometry weight (unit-free residuals, like E_c's weight 1).
+ISO_WEIGHT = 1.0
+#: Polish: LM iterations and E_c tolerance.
+POLISH_ITERATIONS = 30
+POLISH_TOLERANCE = 1e-5
+
+
+def diagonal_frame(X, quads):
+    """Per quad (Q,) squared diagonal lengths |v0-v2|^2, |v1-v3|^2 and their dot
+    product (v0-v2).(v1-v3); X: (N, 3) positions, quads: (Q, 4) vertex ids."""
+    X = np.asarray(X, float).reshape(-1, 3)
+    d02 = X[quads[:, 0]] - X[quads[:, 2]]
+    d13 = X[quads[:, 1]] - X[quads[:, 3]]
+    return (np.einsum("qj,qj->q", d02, d02), np.einsum("qj,qj->q", d13, d13),
+            np.einsum("qj,qj->q", d02, d13))
+
+
+def iso_residuals(X, quads, ref, jac=True):
+    """E_iso residuals (Q, 3) at X (N, 3) against ``ref`` = (L02^2, L13^2, D),
+    each (Q,), and, if ``jac``, their Jacobian (Q, 3, 4, 3) with respect to the
+    quad's four vertices."""
+    d02 = X[quads[:, 0]] - X[quads[:, 2]]
+    d13 = X[quads[:, 1]] - X[quads[:, 3]]
+    r = np.empty((quads.shape[0], 3))
+    r[:, 0] = np.einsum("qj,qj->q", d02, d02) - ref[0]
+    r[:, 1] = np.einsum("qj,qj->q", d13, d13) - ref[1]
+    r[:, 2] = np.einsum("qj,qj->q", d02, d13) - ref[2]
+    if not jac:
+        return r
+    J = np.zeros((quads.shape[0], 3, 4, 3))
+    J[:, 0, 0] = 2 * d02
+    J[:, 0, 2] = -2 * d02
+    J[:, 1, 1] = 2 * d13
+    J[:, 1, 3] = -2 * d13
+    J[:, 2, 0] = d13
+    J[:, 2, 2] = -d13
+    J[:, 2, 1] = d02
+    J[:, 2, 3] = -d02
+    return r, J
+
+
+class IsoSolver(OPT.Solver):
+    """Gauss-Newton / LM on w_iso E_iso + the solver's linear terms.
+
+    problem: a :class:`solver.optimize.Problem` (kind must be GGG); P0: start
+    web, whose per-quad diagonal frame becomes the isometry reference unless
+    ``reference`` (an (m, n, 3) web) is given; w_iso: isometry weight.
+    ``E_c`` in the energy dict and history records is the weighted E_iso (the
+    web term), so ``run(tolerance=...)`` stops on it.
+    """
+
+    def __init__(self, problem: OPT.Problem, P0, w_iso: float = ISO_WEIGHT, reference=None,
+                 rule: str = "gn", backend: str = "auto", **kw):
+        if W.check_kind(problem.kind) != "GGG":
+            raise InputError(f"isometric editing is for GGG webs, not {problem.kind}")
+        if not (np.isfinite(w_iso) and w_iso > 0):
+            raise InputError(f"the isometry weight must be positive, not {w_iso}")
+        self.w_iso = float(w_iso)
+        self.quads = W.quad_faces(problem.m, problem.n)
+        self._reference = reference
+        kw.pop("energy", None)
+        # no auxiliaries: an empty (Q, 0) block keeps the base class's bookkeeping
+        super().__init__(problem, P0, aux=np.zeros((self.quads.shape[0], 0)), rule=rule,
+                         backend=backend, **kw)
+        self.energy = "iso"
+
+    # ---------------------------------------------------------------- system
+    def _build_system(self, backend):
+        ref = self.X if self._reference is None else self._to_internal(
+            EN._check_web(self._reference).reshape(-1, 3))
+        #: (L02^2, L13^2, D) per quad, internal units (reference length L)
+        self.ref = diagonal_frame(ref, self.quads)
+        q = self.quads
+        a, b = linsys.stencil_pairs(q)
+        H = self.H_lin
+        pairs = (np.concatenate([a, H.row]), np.concatenate([b, H.col]))
+        self.sys = linsys.make_system(self.problem.m, self.problem.n, pairs, backend)
+        Q = q.shape[0]
+        Sa = np.repeat(q[:, :, None], 4, axis=2)
+        Sb = np.repeat(q[:, None, :], 4, axis=1)
+        idx = self.sys.block_index(Sa, Sb)  # (Q, 4, 4, 3, 3)
+        self.idx_local = idx.transpose(0, 1, 3, 2, 4).reshape(Q, -1)
+        self._refresh_linear()
+        self.idx_diag = self.sys.diag_index()
+        self.dof_local = (3 * q[:, :, None] + np.arange(3)).reshape(Q, -1)
+        if self.guide_ids.size:
+            self.idx_guide = self.sys.block_index(self.guide_ids, self.guide_ids)
+
+    def _residuals(self, X, aux, jac=True):
+        c = np.sqrt(self.w_iso)
+        if not jac:
+            return c * iso_residuals(X, self.quads, self.ref, False)
+        r, J = iso_residuals(X, self.quads, self.ref, True)
+        return c * r, c * J, np.zeros(r.shape + (0,))
+
+    def _energy(self, X, aux):
+        E = super()._energy(X, aux)
+        E["E_iso"] = E["E_c"] / self.w_iso
+        return E
+
+    def _assemble(self, mu_p, mu_a):
+        r, J, _ = self._residuals(self.X, self.aux)
+        Q = r.shape[0]
+        J = J.reshape(Q, 3, 12)
+        JT = np.ascontiguousarray(J.transpose(0, 2, 1))
+        Hq = JT @ J  # (Q, 12, 12)
+        gq = np.einsum("qri,qr->qi", J, r)
+        N3 = 3 * self.problem.m * self.problem.n
+        data = np.bincount(self.idx_local.ravel(), weights=Hq.reshape(Q, -1).ravel(),
+                           minlength=self.sys.size + 1)
+        data += self.data_lin
+        data[self.idx_diag] += mu_p
+        g = np.bincount(self.dof_local.ravel(), weights=gq.ravel(), minlength=N3)
+        rl = (self.A_lin @ self.X - self.Y_lin) * (self.sw_lin ** 2)[:, None]
+        g += (self.A_lin.T @ rl).ravel()
+        if self.guide_ids.size:
+            rg, Jg = self._guide_terms(self.X)
+            Hg = np.transpose(Jg, (0, 2, 1)) @ Jg
+            np.add.at(data, self.idx_guide.ravel(), Hg.ravel())
+            gg = np.einsum("rji,rj->ri", Jg, rg)
+            dofs = (3 * self.guide_ids[:, None] + np.arange(3)).ravel()
+            np.add.at(g, dofs, gg.ravel())
+        return data, -g, g, np.zeros((Q, 0))
+
+    def _solve_step(self, mu_p, mu_a):
+        t0 = time.perf_counter()
+        data, rhs, g, ga = self._assemble(mu_p, mu_a)
+        t1 = time.perf_counter()
+        dp = self.sys.solve(data, rhs)
+        t2 = time.perf_counter()
+        self.timing["assembly"] += t1 - t0
+        self.timing["solve"] += t2 - t1
+        return dp.reshape(-1, 3), np.zeros_like(self.aux), g, ga
+
+    # ------------------------------------------------------------- reporting
+    def iso_deviation(self, X=None) -> dict:
+        """Largest relative change of the per-quad diagonal frame against the
+        reference: ``{"L02", "L13", "D"}``, each max |value - ref| / ref_scale
+        where ref_scale is the quad's reference squared diagonal length
+        (|D| alone would be ill-conditioned for nearly orthogonal diagonals)."""
+        X = self.X if X is None else self._to_internal(np.asarray(X, float).reshape(-1, 3))
+        cur = diagonal_frame(X, self.quads)
+        scale = np.sqrt(self.ref[0] * self.ref[1])
+        return {"L02": float(np.max(np.abs(cur[0] - self.ref[0]) / self.ref[0])),
+                "L13": float(np.max(np.abs(cur[1] - self.ref[1]) / self.ref[1])),
+                "D": float(np.max(np.abs(cur[2] - self.ref[2]) / scale))}
+
+
+def iso_deviation(P, P_ref) -> dict:
+    """Largest relative change of the per-quad diagonal frame of web P against
+    web P_ref (both (m, n, 3)): keys "L02", "L13" (relative to the reference
+    squared length) and "D" (relative to |L02| |L13|)."""
+    P, P_ref = np.asarray(P, float), np.asarray(P_ref, float)
+    q = W.quad_faces(*P_ref.shape[:2])
+    cur, ref = diagonal_frame(P, q), diagonal_frame(P_ref, q)
+    scale = np.sqrt(ref[0] * ref[1])
+    return {"L02": float(np.max(np.abs(cur[0] - ref[0]) / ref[0])),
+            "L13": float(np.max(np.abs(cur[1] - ref[1]) / ref[1])),
+            "D": float(np.max(np.abs(cur[2] - ref[2]) / scale))}
+
+
+def polish(session, iterations: int = POLISH_ITERATIONS, tolerance: float = POLISH_TOLERANCE,
+           weights=None) -> dict:
+    """Return the session's web to an accurate GGG web (paper Fig. 13 c-d) with
+    the full energy and the LM rule (:meth:`WebSession.optimize`), starting
+    from fresh auxiliaries. Updates the session; returns a report:
+    ``E_c_before``, ``E_c`` (evaluated), ``max_displacement`` (largest vertex
+    displacement polishing caused, in input units) and
+    ``max_displacement_rel`` (divided by the bounding-box diagonal of the
+    web before polishing), ``iterations``, ``status``.
+    """
+    if session.kind != "GGG":
+        raise InputError(f"Polish follows isometric editing of GGG webs; this web is {session.kind}")
+    if iterations < 0:
+        raise InputError(f"polish iterations must be >= 0, not {iterations}")
+    P0 = session.P.copy()
+    Ec0 = EN.evaluate(P0, session.kind).E_c
+    session.aux = None  # positions moved: auxiliaries from the geometry
+    it0 = session.iterations
+    session.optimize(iterations, rule="lm", tolerance=tolerance, weights=weights)
+    ev = session.evaluate()
+    d = float(np.linalg.norm(session.P - P0, axis=2).max())
+    bb = W.bbd(P0)
+    return {"E_c_before": float(Ec0), "E_c": float(ev.E_c), "max_displacement": d,
+            "max_displacement_rel": d / bb if bb > 0 else 0.0,
+            "iterations": session.iterations - it0, "status": session.status}

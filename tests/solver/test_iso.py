@@ -1,0 +1,127 @@
+"""solver.iso: isometric editing of GGG webs (paper Eq. 24) and Polish.
+
+E_iso's residuals and Jacobian, its per-face reference (P10), an isometric
+drag of an exact GGG web (cylinder_ggg) to a reachable target (the same web
+bent to a smaller radius) keeping every quad's diagonal frame within 1e-4 of
+its start, tighter for a larger isometry weight, and Polish back to E_c <= 1e-5.
+"""
+import numpy as np
+import pytest
+
+from solver import InputError, Settings, WebSession, Weights, evaluate
+from solver import drag as DR
+from solver import iso as ISO
+from solver import optimize as OPT
+from solver import web as W
+from tests import analytic as an
+
+M, N, H = 11, 11, 0.1
+
+
+def bent(radius):
+    """cylinder_ggg(M, N, H, 1) bent isometrically onto a cylinder of another
+    radius, translated so that the generator s = 0 stays put."""
+    q = an._lattice(M, N, np.multiply(H, an._CYL_A), np.multiply(H, an._CYL_B))
+    s, z = q[..., 0], q[..., 1]
+    return np.stack([radius * np.cos(s / radius) + 1.0 - radius, radius * np.sin(s / radius), z], -1)
+
+
+def test_bent_web_is_nearly_isometric_and_exact():
+    """Bending keeps arc lengths, not chords: the bent web is an exact GGG web
+    whose quad diagonals differ from the start by O(h^2) (here < 1e-3), so an
+    isometric drag towards it can get close but need not reach it."""
+    P, Q = an.cylinder_ggg(M, N, H), bent(0.8)
+    np.testing.assert_allclose(bent(1.0), P, atol=1e-15)
+    assert max(ISO.iso_deviation(Q, P).values()) < 1e-3
+    assert evaluate(Q, "GGG").E_c < 1e-20
+
+
+def test_residual_jacobian_by_finite_differences():
+    rng = np.random.default_rng(1)
+    X = an.sphere_ggg(5, 6).reshape(-1, 3) + rng.normal(scale=0.01, size=(30, 3))
+    q = W.quad_faces(5, 6)
+    ref = ISO.diagonal_frame(an.sphere_ggg(5, 6), q)
+    r, J = ISO.iso_residuals(X, q, ref)
+    eps = 1e-7
+    for f in (0, 7, 19):
+        for a in range(4):
+            for k in range(3):
+                Xp, Xm = X.copy(), X.copy()
+                Xp[q[f, a], k] += eps
+                Xm[q[f, a], k] -= eps
+                fd = (ISO.iso_residuals(Xp, q, ref, False)[f] - ISO.iso_residuals(Xm, q, ref, False)[f]) / (2 * eps)
+                np.testing.assert_allclose(J[f, :, a, k], fd, atol=1e-7)
+
+
+def test_reference_is_per_face():
+    """P10: the reference code uses face 0's dot product for every face; here
+    each face keeps its own, so a web whose faces differ starts at E_iso = 0."""
+    P = an.sphere_ggg(6, 7, h=0.15)
+    q = W.quad_faces(6, 7)
+    D = ISO.diagonal_frame(P, q)[2]
+    assert np.ptp(D) > 1e-3 * np.abs(D).max()
+    pb = OPT.Problem("GGG", 6, 7, W.reference_length(P[0]))
+    s = ISO.IsoSolver(pb, P)
+    assert s._E["E_iso"] < 1e-28
+    assert s.ref[2].shape == (q.shape[0],)
+
+
+def isometric_drag(w_iso):
+    P = an.cylinder_ggg(M, N, H)
+    s = WebSession(P, Settings(kind="GGG", weights=Weights(fair=2e-3)), np.arange(N), P[0].copy())
+    centre, v = (M // 2) * N + N // 2, (M - 2) * N + (N - 2)
+    d = DR.Drag(s, v, [centre], isometric=True, approximate=False, iso_weight=w_iso)
+    for R in np.linspace(1.0, 0.8, 9)[1:]:
+        d.move(bent(R).reshape(-1, 3)[v])
+    for _ in range(8):  # the mouse rests at the last target
+        Q = d.move(bent(0.8).reshape(-1, 3)[v])
+    return s, d, P, Q, v, centre
+
+
+def test_isometric_drag_keeps_the_diagonal_frame():
+    dev = {}
+    for w in (1.0, 10.0):
+        s, d, P, Q, v, centre = isometric_drag(w)
+        dev[w] = max(ISO.iso_deviation(Q, P).values())
+        assert dev[w] < 1e-4
+        assert d.record["distance"] < 0.1 * np.linalg.norm(bent(0.8)[-2, -2] - P[-2, -2])
+        assert np.array_equal(Q.reshape(-1, 3)[centre], P.reshape(-1, 3)[centre])
+        assert evaluate(Q, "GGG").E_c < 1e-3  # an isometric image is nearly GGG
+    assert dev[10.0] < 0.5 * dev[1.0]
+
+
+def test_polish_returns_an_accurate_ggg_web():
+    s, d, P, Q, v, centre = isometric_drag(1.0)
+    d.commit()
+    assert s.aux is None
+    rep = ISO.polish(s)
+    assert rep["E_c"] <= 1e-5 and rep["E_c"] == pytest.approx(evaluate(s.P, "GGG").E_c)
+    assert rep["E_c_before"] > rep["E_c"]
+    assert 0 < rep["max_displacement_rel"] < 0.05
+    assert rep["max_displacement"] == pytest.approx(np.linalg.norm(s.P - Q, axis=2).max())
+    assert rep["max_displacement_rel"] == pytest.approx(rep["max_displacement"] / W.bbd(Q))
+
+
+def test_iso_is_for_ggg_only():
+    P = an.catenoid_aag(6, 7, 0.08)
+    s = WebSession(P, Settings(kind="AAG"), np.arange(7), P[0].copy())
+    with pytest.raises(InputError):
+        DR.Drag(s, 20, isometric=True)
+    with pytest.raises(InputError):
+        ISO.polish(s)
+    with pytest.raises(InputError):
+        ISO.IsoSolver(OPT.Problem("GGG", 6, 7, 1.0), P, w_iso=-1.0)
+
+
+def test_iso_solver_lm_and_run():
+    """The isometric energy works with the solver's LM rule and stopping rules."""
+    P = an.cylinder_ggg(7, 8, H)
+    m, n, _ = P.shape
+    v = 3 * n + 4
+    pb = OPT.Problem("GGG", m, n, W.reference_length(P[0]), OPT.Weights(),
+                     np.arange(n), P[0].copy(), np.array([v]), P.reshape(-1, 3)[v:v + 1] + 0.01)
+    s = ISO.IsoSolver(pb, P, rule="lm")
+    E0 = s._E["total"]
+    res = s.run(10, tolerance=0.0)
+    assert res.history and all(r["accepted"] for r in res.history[:-1])
+    assert s._E["total"] < E0
