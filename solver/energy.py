@@ -249,7 +249,7 @@ def _minimize_aux(X, lay, aux, iterations, tol):
         JT = np.ascontiguousarray(J.transpose(0, 2, 1))
         H = JT @ J
         g = (JT @ r[:, :, None])[:, :, 0]
-        h = -(spd_inverse(H + mu[:, None, None] * eye) @ g[:, :, None])[:, :, 0]
+        h = -spd_solve(H + mu[:, None, None] * eye, g)
         a_new = aux + h
         r_new, J_new = res_jac(a_new)
         e_new = np.einsum("kr,kr->k", r_new, r_new)
@@ -278,6 +278,34 @@ def spd_inverse(H: np.ndarray) -> np.ndarray:
         Li[:, j, j] += 1.0
         Li[:, j, :] *= d[:, j, None]
     return np.transpose(Li, (0, 2, 1)) @ Li
+
+
+def chol_forward(Lc: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """Solve Lc Y = B for a batch of lower-triangular factors Lc (K, A, A) and
+    right-hand sides B (K, A, r), by forward substitution over the A rows
+    (vectorized over K and r)."""
+    K, A, _ = Lc.shape
+    Y = np.empty(B.shape, dtype=float)
+    d = 1.0 / np.diagonal(Lc, axis1=1, axis2=2)
+    for j in range(A):
+        Y[:, j] = (B[:, j] - np.einsum("kc,kcr->kr", Lc[:, j, :j], Y[:, :j])) * d[:, j, None]
+    return Y
+
+
+def chol_backward(Lc: np.ndarray, Y: np.ndarray) -> np.ndarray:
+    """Solve Lc^T X = Y (see :func:`chol_forward`) by back substitution."""
+    K, A, _ = Lc.shape
+    X = np.empty(Y.shape, dtype=float)
+    d = 1.0 / np.diagonal(Lc, axis1=1, axis2=2)
+    for j in range(A - 1, -1, -1):
+        X[:, j] = (Y[:, j] - np.einsum("kc,kcr->kr", Lc[:, j + 1:, j], X[:, j + 1:])) * d[:, j, None]
+    return X
+
+
+def spd_solve(H: np.ndarray, g: np.ndarray) -> np.ndarray:
+    """Solve H x = g for a batch of small SPD matrices H (K, A, A), g (K, A)."""
+    Lc = np.linalg.cholesky(H)
+    return chol_backward(Lc, chol_forward(Lc, g[:, :, None]))[:, :, 0]
 
 
 def _aux_res_jac(aux, E, lay: Layout):

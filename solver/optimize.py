@@ -45,6 +45,9 @@ PAPER_EDGE = 2.058452 / 35
 
 #: Growth damping on positions, in the paper's units (notes: 1e-4, at most λ_fair).
 GN_MU_POS = 1e-4
+#: Interior vertices per assembly chunk (see Solver._build_system).
+CHUNK = 2048
+
 #: Growth damping on auxiliaries (unit-free).
 GN_MU_AUX = 1e-6
 
@@ -260,6 +263,13 @@ class Solver:
         self.idx_local = idx.transpose(0, 1, 3, 2, 4).reshape(S.shape[0], -1)
         self._refresh_linear()
         self.idx_diag = self.sys.diag_index()
+        # per-vertex blocks are computed in chunks that stay in cache (a
+        # 200 x 200 web's blocks take 140 MB at once)
+        lay = self.lay
+        self._chunks = [
+            (slice(a, min(a + CHUNK, lay.K)),
+             EN.Layout(lay.kind, lay.m, lay.n, lay.geo, lay.asy, lay.S[a:a + CHUNK]))
+            for a in range(0, max(lay.K, 1), CHUNK)]
         self.dof_local = (3 * S[:, :, None] + np.arange(3)).reshape(S.shape[0], -1)
         if self.guide_ids.size:
             self.idx_guide = self.sys.block_index(self.guide_ids, self.guide_ids)
@@ -320,14 +330,16 @@ class Solver:
         J[beyond] = 0.0
         return res, J
 
-    def _residuals(self, X, aux, jac=True):
-        """Web-energy residuals (K, R) and Jacobians Jp (K, R, 7, 3), Ja (K, R, A)."""
+    def _residuals(self, X, aux, lay=None, jac=True):
+        """Web-energy residuals (K, R) and Jacobians Jp (K, R, 7, 3), Ja (K, R, A)
+        of the interior vertices of ``lay`` (default: all)."""
+        lay = lay or self.lay
         if self.energy == "angle":
             if not jac:
-                return EN.angle_residuals(X, self.lay, False)
-            r, Jp = EN.angle_residuals(X, self.lay)
+                return EN.angle_residuals(X, lay, False)
+            r, Jp = EN.angle_residuals(X, lay)
             return r, Jp, np.zeros(r.shape + (0,))
-        return EN.residuals(X, aux, self.lay, jac)
+        return EN.residuals(X, aux, lay, jac)
 
     def _energy(self, X, aux):
         """Energy parts at (X, aux): E_c (or E_angle), weighted E_fair etc., total."""
@@ -346,33 +358,25 @@ class Solver:
     def _assemble(self, mu_p, mu_a):
         """Schur-reduced normal equations at the current state.
 
-        Returns (data, rhs, Zp, Zg, g_full_dot): storage data of
+        Returns (data, rhs, Lc, B, g_full_p, ga): storage data of
         S = H_pp - H_pa H_aa^-1 H_ap, its right-hand side, and the per-vertex
-        back-substitution factors da = -Zg - Zp dp_loc.
+        back-substitution factors: with H_aa = Lc Lc^T and
+        B = Lc^-1 [H_ap | g_a], da = -Lc^-T (B_g + B_p dp_loc).
         """
-        lay = self.lay
-        r, Jp, Ja = self._residuals(self.X, self.aux)
-        K, R, A = Ja.shape
-        Jp = Jp.reshape(K, R, 21)
-        JpT = np.ascontiguousarray(Jp.transpose(0, 2, 1))  # contiguous: batched matmul is 10x faster
-        Hpp = JpT @ Jp  # (K, 21, 21)
-        Hpa = JpT @ Ja  # (K, 21, A)
-        Haa = Ja.transpose(0, 2, 1) @ Ja + mu_a * np.eye(A)
-        gp = np.einsum("kri,kr->ki", Jp, r)
-        ga = np.einsum("kra,kr->ka", Ja, r)
-        if A:
-            Hinv = EN.spd_inverse(Haa)  # (K, A, A)
-            Zp = Hinv @ np.ascontiguousarray(Hpa.transpose(0, 2, 1))  # (K, A, 21)
-            Zg = np.einsum("kab,kb->ka", Hinv, ga)
-            M = Hpp - Hpa @ Zp
-        else:  # no auxiliaries (E_angle): nothing to eliminate
-            Zp, Zg, M = np.zeros((K, 0, 21)), np.zeros((K, 0)), Hpp
+        K, A = self.lay.K, self.aux.shape[1]
+        M = np.empty((K, 21, 21))
+        rhs_loc = np.empty((K, 21))
+        gp = np.empty((K, 21))
+        ga = np.empty((K, A))
+        Lc = np.empty((K, A, A))
+        B = np.empty((K, A, 22))
+        for sl, sub in self._chunks:
+            self._local_blocks(sub, sl, mu_a, M[sl], rhs_loc[sl], gp[sl], ga[sl], Lc[sl], B[sl])
         size = self.sys.size
         data = np.bincount(self.idx_local.ravel(), weights=M.reshape(K, -1).ravel(),
                            minlength=size + 1)
         data += self.data_lin
         data[self.idx_diag] += mu_p
-        rhs_loc = -gp + np.einsum("kia,ka->ki", Hpa, Zg)
         rhs = np.bincount(self.dof_local.ravel(), weights=rhs_loc.ravel(),
                           minlength=3 * self.problem.m * self.problem.n)
         # linear terms: gradient A^T W (A X - Y)
@@ -389,14 +393,44 @@ class Solver:
             dofs = (3 * self.guide_ids[:, None] + np.arange(3)).ravel()
             np.add.at(rhs, dofs, -gg.ravel())
             np.add.at(g_full_p, dofs, gg.ravel())
-        return data, rhs, Zp, Zg, g_full_p, ga
+        return data, rhs, Lc, B, g_full_p, ga
+
+    def _local_blocks(self, lay, sl, mu_a, M, rhs_loc, gp, ga, Lc, B):
+        """Per-vertex Schur blocks of the interior vertices ``sl`` (layout
+        ``lay``), written into the given output slices: M = H_pp - B_p^T B_p,
+        the reduced right-hand side, the gradients, and the factors of the
+        auxiliary block for the back substitution."""
+        r, Jp, Ja = self._residuals(self.X, self.aux[sl], lay)
+        K, R, A = Ja.shape
+        Jp = Jp.reshape(K, R, 21)
+        JpT = np.ascontiguousarray(Jp.transpose(0, 2, 1))  # contiguous: batched matmul is 10x faster
+        Hpp = JpT @ Jp  # (K, 21, 21)
+        gp[:] = np.einsum("kri,kr->ki", Jp, r)
+        if A == 0:  # no auxiliaries (E_angle): nothing to eliminate
+            M[:] = Hpp
+            rhs_loc[:] = -gp
+            return
+        Hpa = JpT @ Ja  # (K, 21, A)
+        Haa = Ja.transpose(0, 2, 1) @ Ja + mu_a * np.eye(A)
+        ga[:] = np.einsum("kra,kr->ka", Ja, r)
+        # Schur complement through the Cholesky factor, not the inverse:
+        # H_pa H_aa^-1 H_ap = B_p^T B_p with B = Lc^-1 [H_ap | g_a]
+        Lc[:] = np.linalg.cholesky(Haa)
+        B[:] = EN.chol_forward(Lc, np.concatenate([Hpa.transpose(0, 2, 1), ga[:, :, None]], axis=2))
+        Bp = B[:, :, :21]
+        M[:] = Hpp - np.ascontiguousarray(Bp.transpose(0, 2, 1)) @ Bp
+        rhs_loc[:] = -gp + np.einsum("kai,ka->ki", Bp, B[:, :, 21])
 
     def _solve_step(self, mu_p, mu_a):
         t0 = time.perf_counter()
-        data, rhs, Zp, Zg, gp, ga = self._assemble(mu_p, mu_a)
+        data, rhs, Lc, B, gp, ga = self._assemble(mu_p, mu_a)
         t1 = time.perf_counter()
         dp = self.sys.solve(data, rhs)
-        da = -Zg - np.einsum("kaj,kj->ka", Zp, dp[self.dof_local])
+        if B.shape[1]:
+            y = B[:, :, 21] + np.einsum("kaj,kj->ka", B[:, :, :21], dp[self.dof_local])
+            da = -EN.chol_backward(Lc, y[:, :, None])[:, :, 0]
+        else:
+            da = np.zeros((B.shape[0], 0))
         t2 = time.perf_counter()
         self.timing["assembly"] += t1 - t0
         self.timing["solve"] += t2 - t1
