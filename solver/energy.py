@@ -249,7 +249,7 @@ def _minimize_aux(X, lay, aux, iterations, tol):
         JT = np.ascontiguousarray(J.transpose(0, 2, 1))
         H = JT @ J
         g = (JT @ r[:, :, None])[:, :, 0]
-        h = -spd_solve(H + mu[:, None, None] * eye, g)
+        h = -arrow_solve(H + mu[:, None, None] * eye, g[:, :, None])[:, :, 0]
         a_new = aux + h
         r_new, J_new = res_jac(a_new)
         e_new = np.einsum("kr,kr->k", r_new, r_new)
@@ -263,49 +263,50 @@ def _minimize_aux(X, lay, aux, iterations, tol):
     return aux, e
 
 
-def spd_inverse(H: np.ndarray) -> np.ndarray:
-    """Inverses of a batch of small symmetric positive definite matrices
-    (K, A, A), through a batched Cholesky factor H = L L^T and L^-1 built by
-    forward substitution over the A columns (vectorized over K; numpy's
-    batched ``solve`` costs one LAPACK call per matrix, 15x slower here)."""
-    Lc = np.linalg.cholesky(H)
+def inv3(M: np.ndarray) -> np.ndarray:
+    """Inverses of a batch of 3x3 matrices (K, 3, 3) in closed form: the
+    columns of M^-1 are the cross products of M's rows over det M."""
+    r0, r1, r2 = M[:, 0], M[:, 1], M[:, 2]
+    c0, c1, c2 = np.cross(r1, r2), np.cross(r2, r0), np.cross(r0, r1)
+    det = np.einsum("kj,kj->k", r0, c0)
+    if not np.all(np.abs(det) > 0) or not np.all(np.isfinite(det)):
+        raise np.linalg.LinAlgError("singular 3x3 auxiliary block")
+    return np.stack([c0, c1, c2], axis=2) / det[:, None, None]
+
+
+def arrow_solve(H: np.ndarray, Y: np.ndarray) -> np.ndarray:
+    """Solve H Z = Y for the auxiliary blocks of every interior vertex.
+
+    H: (K, A, A) with A = 3 + 3G, Y: (K, A, r). The auxiliaries are the normal
+    n and G binormals b_F; only n couples to the binormals (through n . b_F),
+    so H is an arrowhead of 3x3 blocks [[N, C_F], [C_F^T, D_F]]. Eliminating
+    the binormals leaves a 3x3 system for n: everything is closed-form 3x3
+    algebra, vectorized over K (a generic batched Cholesky of the 12x12 GGG
+    block costs 4x more here). Raises LinAlgError on a singular block.
+    """
     K, A, _ = H.shape
-    Li = np.zeros_like(H)
-    d = 1.0 / np.diagonal(Lc, axis1=1, axis2=2)  # (K, A)
-    for j in range(A):
-        # row j of L^-1: (e_j - sum_{k<j} L[j,k] Li[k,:]) / L[j,j]
-        Li[:, j, :] = -np.einsum("kc,kcb->kb", Lc[:, j, :j], Li[:, :j, :])
-        Li[:, j, j] += 1.0
-        Li[:, j, :] *= d[:, j, None]
-    return np.transpose(Li, (0, 2, 1)) @ Li
-
-
-def chol_forward(Lc: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """Solve Lc Y = B for a batch of lower-triangular factors Lc (K, A, A) and
-    right-hand sides B (K, A, r), by forward substitution over the A rows
-    (vectorized over K and r)."""
-    K, A, _ = Lc.shape
-    Y = np.empty(B.shape, dtype=float)
-    d = 1.0 / np.diagonal(Lc, axis1=1, axis2=2)
-    for j in range(A):
-        Y[:, j] = (B[:, j] - np.einsum("kc,kcr->kr", Lc[:, j, :j], Y[:, :j])) * d[:, j, None]
-    return Y
-
-
-def chol_backward(Lc: np.ndarray, Y: np.ndarray) -> np.ndarray:
-    """Solve Lc^T X = Y (see :func:`chol_forward`) by back substitution."""
-    K, A, _ = Lc.shape
-    X = np.empty(Y.shape, dtype=float)
-    d = 1.0 / np.diagonal(Lc, axis1=1, axis2=2)
-    for j in range(A - 1, -1, -1):
-        X[:, j] = (Y[:, j] - np.einsum("kc,kcr->kr", Lc[:, j + 1:, j], X[:, j + 1:])) * d[:, j, None]
-    return X
-
-
-def spd_solve(H: np.ndarray, g: np.ndarray) -> np.ndarray:
-    """Solve H x = g for a batch of small SPD matrices H (K, A, A), g (K, A)."""
-    Lc = np.linalg.cholesky(H)
-    return chol_backward(Lc, chol_forward(Lc, g[:, :, None]))[:, :, 0]
+    G = (A - 3) // 3
+    # contiguous 3x3 / 3xr blocks: batched matmul on strided views is slow
+    blk = [np.ascontiguousarray(H[:, 0:3, 3 * i:3 * i + 3]) for i in range(G + 1)]
+    Yb = [np.ascontiguousarray(Y[:, 3 * i:3 * i + 3]) for i in range(G + 1)]
+    Sn = blk[0].copy()
+    Yn = Yb[0].copy()
+    Dinv = []
+    for g in range(1, G + 1):
+        o = 3 * g
+        Di = inv3(np.ascontiguousarray(H[:, o:o + 3, o:o + 3]))
+        CD = blk[g] @ Di  # C_F D_F^-1
+        Sn -= CD @ np.ascontiguousarray(blk[g].transpose(0, 2, 1))
+        Yn -= CD @ Yb[g]
+        Dinv.append(Di)
+    Z = np.empty(Y.shape)
+    Zn = inv3(Sn) @ Yn
+    Z[:, 0:3] = Zn
+    for g in range(1, G + 1):
+        o = 3 * g
+        CT = np.ascontiguousarray(blk[g].transpose(0, 2, 1))  # C_F^T (H is symmetric)
+        Z[:, o:o + 3] = Dinv[g - 1] @ (Yb[g] - CT @ Zn)
+    return Z
 
 
 def _aux_res_jac(aux, E, lay: Layout):

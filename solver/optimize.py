@@ -358,20 +358,19 @@ class Solver:
     def _assemble(self, mu_p, mu_a):
         """Schur-reduced normal equations at the current state.
 
-        Returns (data, rhs, Lc, B, g_full_p, ga): storage data of
+        Returns (data, rhs, Z, None, g_full_p, ga): storage data of
         S = H_pp - H_pa H_aa^-1 H_ap, its right-hand side, and the per-vertex
-        back-substitution factors: with H_aa = Lc Lc^T and
-        B = Lc^-1 [H_ap | g_a], da = -Lc^-T (B_g + B_p dp_loc).
+        back-substitution factors Z = H_aa^-1 [H_ap | g_a] (K, A, 22):
+        da = -(Z_g + Z_p dp_loc).
         """
         K, A = self.lay.K, self.aux.shape[1]
         M = np.empty((K, 21, 21))
         rhs_loc = np.empty((K, 21))
         gp = np.empty((K, 21))
         ga = np.empty((K, A))
-        Lc = np.empty((K, A, A))
-        B = np.empty((K, A, 22))
+        Z = np.empty((K, A, 22))
         for sl, sub in self._chunks:
-            self._local_blocks(sub, sl, mu_a, M[sl], rhs_loc[sl], gp[sl], ga[sl], Lc[sl], B[sl])
+            self._local_blocks(sub, sl, mu_a, M[sl], rhs_loc[sl], gp[sl], ga[sl], Z[sl])
         size = self.sys.size
         data = np.bincount(self.idx_local.ravel(), weights=M.reshape(K, -1).ravel(),
                            minlength=size + 1)
@@ -393,13 +392,13 @@ class Solver:
             dofs = (3 * self.guide_ids[:, None] + np.arange(3)).ravel()
             np.add.at(rhs, dofs, -gg.ravel())
             np.add.at(g_full_p, dofs, gg.ravel())
-        return data, rhs, Lc, B, g_full_p, ga
+        return data, rhs, Z, None, g_full_p, ga
 
-    def _local_blocks(self, lay, sl, mu_a, M, rhs_loc, gp, ga, Lc, B):
+    def _local_blocks(self, lay, sl, mu_a, M, rhs_loc, gp, ga, Z):
         """Per-vertex Schur blocks of the interior vertices ``sl`` (layout
-        ``lay``), written into the given output slices: M = H_pp - B_p^T B_p,
-        the reduced right-hand side, the gradients, and the factors of the
-        auxiliary block for the back substitution."""
+        ``lay``), written into the given output slices: M = H_pp - H_pa Z_p,
+        the reduced right-hand side, the gradients, and
+        Z = H_aa^-1 [H_ap | g_a] for the back substitution."""
         r, Jp, Ja = self._residuals(self.X, self.aux[sl], lay)
         K, R, A = Ja.shape
         Jp = Jp.reshape(K, R, 21)
@@ -411,26 +410,20 @@ class Solver:
             rhs_loc[:] = -gp
             return
         Hpa = JpT @ Ja  # (K, 21, A)
-        Haa = Ja.transpose(0, 2, 1) @ Ja + mu_a * np.eye(A)
-        ga[:] = np.einsum("kra,kr->ka", Ja, r)
-        # Schur complement through the Cholesky factor, not the inverse:
-        # H_pa H_aa^-1 H_ap = B_p^T B_p with B = Lc^-1 [H_ap | g_a]
-        Lc[:] = np.linalg.cholesky(Haa)
-        B[:] = EN.chol_forward(Lc, np.concatenate([Hpa.transpose(0, 2, 1), ga[:, :, None]], axis=2))
-        Bp = B[:, :, :21]
-        M[:] = Hpp - np.ascontiguousarray(Bp.transpose(0, 2, 1)) @ Bp
-        rhs_loc[:] = -gp + np.einsum("kai,ka->ki", Bp, B[:, :, 21])
+        JaT = np.ascontiguousarray(Ja.transpose(0, 2, 1))
+        Haa = JaT @ Ja + mu_a * np.eye(A)
+        ga[:] = (JaT @ r[:, :, None])[:, :, 0]
+        # the auxiliary block is an arrowhead of 3x3 blocks: closed-form solve
+        Z[:] = EN.arrow_solve(Haa, np.concatenate([Hpa.transpose(0, 2, 1), ga[:, :, None]], axis=2))
+        M[:] = Hpp - Hpa @ Z[:, :, :21]
+        rhs_loc[:] = -gp + np.einsum("kia,ka->ki", Hpa, Z[:, :, 21])
 
     def _solve_step(self, mu_p, mu_a):
         t0 = time.perf_counter()
-        data, rhs, Lc, B, gp, ga = self._assemble(mu_p, mu_a)
+        data, rhs, Z, _, gp, ga = self._assemble(mu_p, mu_a)
         t1 = time.perf_counter()
         dp = self.sys.solve(data, rhs)
-        if B.shape[1]:
-            y = B[:, :, 21] + np.einsum("kaj,kj->ka", B[:, :, :21], dp[self.dof_local])
-            da = -EN.chol_backward(Lc, y[:, :, None])[:, :, 0]
-        else:
-            da = np.zeros((B.shape[0], 0))
+        da = -Z[:, :, 21] - np.einsum("kaj,kj->ka", Z[:, :, :21], dp[self.dof_local])
         t2 = time.perf_counter()
         self.timing["assembly"] += t1 - t0
         self.timing["solve"] += t2 - t1
