@@ -270,8 +270,8 @@ def run(design: dict, log=None):
     grow = d["rows"] - m0
     last = time.perf_counter()
     for what, val in s.grow_steps(grow):
-        if what == "row" and log:
-            pass
+        if what == "stopped" and log:
+            log(val)
         if what == "iteration" and log and time.perf_counter() - last > 1.0:
             log(f"row {val['rows']}/{d['rows']}: E_c {val['E_c']:.3g}")
             last = time.perf_counter()
@@ -284,6 +284,7 @@ def run(design: dict, log=None):
     report.update({
         "diagonal": info["diagonal"], "reversed": info["reversed"],
         "approximate": info["approximate"],
+        "stopped": s.stopped,
         "converged": bool(ev.E_c <= tol) if tol > 0 else False,
         "iterations": s.iterations,
         "seconds": {"propagation": s.seconds["propagation"],

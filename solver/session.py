@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import energy as EN
+from . import meshcheck as MC
 from . import optimize as OPT
 from . import propagate as PR
 from . import web as W
@@ -29,6 +30,9 @@ GROW_ITERATIONS = 20
 #: 3.2e-5 and E_c 2.6e-8 instead of 1.3e-8 (GGG).
 GROW_RTOL = 3e-3
 GROW_MIN_ITERATIONS = 5
+#: Rows between self-intersection checks during growth (a check costs
+#: 15-30 ms at 42 x 36, so every second row adds about 0.4 s to 42 rows).
+INTERSECTION_CHECK_EVERY = 2
 
 
 @dataclass
@@ -80,6 +84,7 @@ class WebSession:
         self.seconds = {"propagation": 0.0, "optimization": 0.0}
         self.iterations = 0
         self.status = ""
+        self.stopped = None  # why growth stopped early, if it did
 
     # ------------------------------------------------------------ accessors
     @property
@@ -188,7 +193,11 @@ class WebSession:
         """Generator: add ``rows`` rows, optimizing the whole web after every
         ``optimize_every`` rows with the growth rule (fixed-damping GN unless
         the optimizer is forced). Yields ("row", m) after each new row and
-        ("iteration", record) after each solver iteration.
+        ("iteration", record) after each solver iteration. Every
+        INTERSECTION_CHECK_EVERY rows the web is checked for self-intersection;
+        if it still crosses itself at the next check (or at the last row),
+        growth stops, the rows since the last clean check are dropped,
+        ("stopped", message) is yielded and ``self.stopped`` says why.
 
         ``before=True`` grows on the other side of V_0: new rows go before
         row 0 (so row indices of existing vertices shift by one per row; the
@@ -199,6 +208,8 @@ class WebSession:
         if before and self.guide is not None:
             raise InputError("a guide curve steers the rows after V_0: grow before V_0 without it")
         n = self.shape[1]
+        checked, suspect = self.shape[0], False
+        self.stopped = None
         for k in range(rows):
             t0 = time.perf_counter()
             q = PR.propagate_row(self.P, self.kind, method=st.propagation, sweeps=st.sweeps,
@@ -224,6 +235,35 @@ class WebSession:
                 for rec in self.optimize_steps(st.iterations, rule=rule, tolerance=0.0,
                                                rtol=rtol, min_iterations=GROW_MIN_ITERATIONS):
                     yield ("iteration", rec)
+            if (k + 1) % INTERSECTION_CHECK_EVERY == 0 or last:
+                # a fold that the next rounds smooth out is common near the
+                # extrapolated corners early in growth: stop only when it is
+                # still there at the next check (or at the end)
+                pairs = MC.self_intersections(self.P)
+                if len(pairs) == 0:
+                    checked, suspect = self.shape[0], False
+                elif suspect or last:
+                    self._stop(pairs, checked, before)
+                    yield ("stopped", self.stopped)
+                    return
+                else:
+                    suspect = True
+
+    def _stop(self, pairs, clean_rows: int, before: bool):
+        """The web intersects itself (quad pairs ``pairs``): drop the rows
+        added since the last clean check and say so in ``self.stopped``."""
+        m, n = self.shape
+        q = int(pairs[0][1])
+        row = q // (n - 1) + 1  # the quad's upper row
+        drop = m - clean_rows
+        self.P = self.P[drop:] if before else self.P[:clean_rows]
+        if before:
+            self.appro_ids = self.appro_ids - drop * n
+        self.aux = None
+        self.stopped = (f"growth stopped: row {row} made the web intersect itself (quads "
+                        f"{int(pairs[0][0])} and {q}); kept {self.shape[0]} rows. Change the "
+                        "first strip (side, width, tilt), steer with a guide curve or grow fewer rows")
+        self.status = "self_intersection"
 
     def grow(self, rows: int):
         return list(self.grow_steps(rows))

@@ -44,3 +44,20 @@ def test_grow_before_refuses_a_guide():
     s.guide = Guide(P[:, 0].copy(), 0)
     with pytest.raises(InputError, match="guide"):
         list(s.grow_steps(1, before=True))
+
+
+def test_growth_stops_when_the_web_would_intersect_itself():
+    """A web rolled up on a tight cylinder: growing along the axis-crossing
+    direction wraps it round onto itself; growth must stop cleanly."""
+    # rows go round a cylinder of radius 0.5 with 0.1 spacing: a full turn
+    # (2 pi 0.5 = 3.14) is reached after ~31 rows, so 40 rows cross.
+    P = analytic.cylinder_ggg(3, 10, h=0.1, radius=0.5)
+    s, _ = DS.build_session(DS.normalize({"kind": "GGG", "web": P, "rows": 3,
+                                          "approximate": "curve", "iterations": 0}))
+    s.settings.ggg_normal = "principal"
+    events = list(s.grow_steps(60))
+    from solver import meshcheck
+    assert s.stopped is not None
+    assert events[-1][0] == "stopped" and "intersect itself" in s.stopped
+    assert len(meshcheck.self_intersections(s.P)) == 0
+    assert s.P.shape[0] < 63
