@@ -151,7 +151,7 @@ class Solver:
         #: LM: per-vertex auxiliary iterations after each trial step (variable
         #: projection: the auxiliaries then sit at their optimum for the new
         #: positions, which makes the gain ratio, and so the damping, honest)
-        self.reproject = 2
+        self.reproject = 1
         #: Madsen-Nielsen tau: the first LM damping is tau * max diag(H). The
         #: damping settles near 1e-6 on the paper's webs whatever tau (tried
         #: 1e-6 ... 1e-10; Marquardt's diag(H) scaling and undamped
