@@ -60,6 +60,18 @@ class Layout:
     def n_res(self) -> int:
         return 3 + 4 * len(self.geo) + 2 * len(self.asy)
 
+    @property
+    def pos_rows(self) -> np.ndarray:
+        """Indices of the residuals that depend on positions (the others,
+        |n|^2 - 1, |b|^2 - 1 and n . b, involve auxiliaries only)."""
+        rows = [1, 2]
+        for g in range(len(self.geo)):
+            o = 3 + 4 * g
+            rows += [o + 1, o + 2]
+        o = 3 + 4 * len(self.geo)
+        rows += list(range(o, o + 2 * len(self.asy)))
+        return np.array(rows)
+
 
 def layout(kind: str, m: int, n: int) -> Layout:
     """Stencil and residual layout for a web of kind ``kind`` with m rows, n cols."""

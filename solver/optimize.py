@@ -266,6 +266,7 @@ class Solver:
         # per-vertex blocks are computed in chunks that stay in cache (a
         # 200 x 200 web's blocks take 140 MB at once)
         lay = self.lay
+        self._pos_rows = lay.pos_rows
         self._chunks = [
             (slice(a, min(a + CHUNK, lay.K)),
              EN.Layout(lay.kind, lay.m, lay.n, lay.geo, lay.asy, lay.S[a:a + CHUNK]))
@@ -401,15 +402,18 @@ class Solver:
         Z = H_aa^-1 [H_ap | g_a] for the back substitution."""
         r, Jp, Ja = self._residuals(self.X, self.aux[sl], lay)
         K, R, A = Ja.shape
-        Jp = Jp.reshape(K, R, 21)
+        # only some residuals depend on positions: half the work in H_pp, H_pa
+        pos = self._pos_rows if A else slice(None)
+        Jp = Jp.reshape(K, R, 21)[:, pos]
+        rp = r[:, pos]
         JpT = np.ascontiguousarray(Jp.transpose(0, 2, 1))  # contiguous: batched matmul is 10x faster
         Hpp = JpT @ Jp  # (K, 21, 21)
-        gp[:] = np.einsum("kri,kr->ki", Jp, r)
+        gp[:] = (JpT @ rp[:, :, None])[:, :, 0]
         if A == 0:  # no auxiliaries (E_angle): nothing to eliminate
             M[:] = Hpp
             rhs_loc[:] = -gp
             return
-        Hpa = JpT @ Ja  # (K, 21, A)
+        Hpa = JpT @ Ja[:, pos]  # (K, 21, A)
         JaT = np.ascontiguousarray(Ja.transpose(0, 2, 1))
         Haa = JaT @ Ja + mu_a * np.eye(A)
         ga[:] = (JaT @ r[:, :, None])[:, :, 0]
