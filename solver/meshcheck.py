@@ -27,8 +27,13 @@ from . import web as W
 
 def reference_normals(P):
     """Orientation reference (m, n, 3), unit: c_V x c_U at the interior
-    vertices, copied outwards to the boundary rows and columns."""
+    vertices, copied outwards to the boundary rows and columns. A web with
+    no interior vertex (a 2-row strip) uses the mean quad normal everywhere."""
     P = np.asarray(P, float)
+    m, n, _ = P.shape
+    if m < 3 or n < 3:
+        q = np.cross(P[:-1, 1:] - P[:-1, :-1], P[1:, :-1] - P[:-1, :-1]).reshape(-1, 3).sum(axis=0)
+        return np.broadcast_to(q / max(np.linalg.norm(q), 1e-300), P.shape).copy()
     ref = np.cross(P[1:-1, 2:] - P[1:-1, :-2], P[2:, 1:-1] - P[:-2, 1:-1])
     ref = np.pad(ref, ((1, 1), (1, 1), (0, 0)), mode="edge")
     L = np.linalg.norm(ref, axis=-1, keepdims=True)

@@ -54,6 +54,18 @@ class Settings:
     energy: str = "osculating"
 
 
+def _inner_pairs(pairs, m, n):
+    """The intersecting quad pairs whose quads both lie inside the web (touch
+    no boundary row or column). The gridshell is made from the inner
+    vertices (paper Fig. 3c), and the boundary carries no web constraint, so
+    a fold there (common at an extrapolated or guided corner) is no reason
+    to stop growing."""
+    pairs = np.asarray(pairs, int).reshape(-1, 2)
+    r, c = np.divmod(pairs, n - 1)
+    inner = (r > 0) & (r < m - 2) & (c > 0) & (c < n - 2)
+    return pairs[inner.all(axis=1)]
+
+
 class WebSession:
     """State of one web.
 
@@ -195,7 +207,8 @@ class WebSession:
         the optimizer is forced). Yields ("row", m) after each new row and
         ("iteration", record) after each solver iteration. Every
         INTERSECTION_CHECK_EVERY rows the web is checked for self-intersection;
-        if it still crosses itself at the next check (or at the last row),
+        if its inner part still crosses itself at the next check (or at the
+        last row),
         growth stops, the rows since the last clean check are dropped,
         ("stopped", message) is yielded and ``self.stopped`` says why.
 
@@ -239,7 +252,7 @@ class WebSession:
                 # a fold that the next rounds smooth out is common near the
                 # extrapolated corners early in growth: stop only when it is
                 # still there at the next check (or at the end)
-                pairs = MC.self_intersections(self.P)
+                pairs = _inner_pairs(MC.self_intersections(self.P), *self.shape)
                 if len(pairs) == 0:
                     checked, suspect = self.shape[0], False
                 elif suspect or last:

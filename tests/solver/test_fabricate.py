@@ -420,3 +420,13 @@ def test_cli_missing_file_and_out(tmp_path):
     objio.write_web_obj(web, an.cylinder_ggg(12, 14), "GGG")
     r = run(web)
     assert r.returncode == 2 and "--out" in r.stderr
+
+
+def test_flipped_faces_on_a_two_row_strip():
+    """A strip has no interior vertex: the mean quad normal is the reference."""
+    from solver import meshcheck
+    P = an.plane_web(2, 6)
+    assert len(meshcheck.flipped_faces(P)) == 0
+    Q = P.copy()
+    Q[1, 3] = 2 * Q[0, 3] - Q[1, 3]  # fold one vertex of row 1 across row 0
+    assert len(meshcheck.flipped_faces(Q)) > 0

@@ -38,6 +38,13 @@ def test_grow_before_reproduces_the_exact_cylinder_web_without_optimizing():
     assert np.abs(s.P[0, 2:-2] - P[2, 2:-2]).max() < 1e-12
 
 
+def test_inner_pairs_ignores_folds_on_the_boundary():
+    from solver.session import _inner_pairs
+    m, n = 6, 7  # quads (r, c) = divmod(q, 6); inner: 1 <= r <= 3, 1 <= c <= 4
+    pairs = [[0, 13], [7, 20], [7, 5], [8, 21]]
+    np.testing.assert_array_equal(_inner_pairs(pairs, m, n), [[7, 20], [8, 21]])
+
+
 def test_grow_before_refuses_a_guide():
     s, P = _session()
     from solver.optimize import Guide
@@ -59,5 +66,6 @@ def test_growth_stops_when_the_web_would_intersect_itself():
     from solver import meshcheck
     assert s.stopped is not None
     assert events[-1][0] == "stopped" and "intersect itself" in s.stopped
-    assert len(meshcheck.self_intersections(s.P)) == 0
+    from solver.session import _inner_pairs
+    assert len(_inner_pairs(meshcheck.self_intersections(s.P), *s.P.shape[:2])) == 0
     assert s.P.shape[0] < 63
