@@ -13,6 +13,15 @@ from .optimize import GRIDSHELL_OT_optimize
 from .propagate import GRIDSHELL_OT_propagate
 from .reset import GRIDSHELL_OT_reset
 from .resolve import GRIDSHELL_OT_resolve
+from . import drag_tool, live_guide
+from .drag_vertex import GRIDSHELL_OT_drag_vertex
+from .polish import GRIDSHELL_OT_polish
+from .resolve_edits import GRIDSHELL_OT_resolve_edits
+from . import export_fabrication, fab_props
+from .export_fabrication import GRIDSHELL_OT_export_fabrication
+from .fabrication_trim import GRIDSHELL_OT_fabrication_trim
+from .flat_slats import GRIDSHELL_OT_show_flat_slats
+from .offending_faces import GRIDSHELL_OT_select_offending_faces
 
 #: Operator (and menu) classes, registered in this order and unregistered in reverse.
 classes = (
@@ -28,26 +37,40 @@ classes = (
     GRIDSHELL_OT_load_design,
     GRIDSHELL_OT_preset_add,
     GRIDSHELL_MT_presets,
+    GRIDSHELL_OT_export_fabrication,
+    GRIDSHELL_OT_show_flat_slats,
+    GRIDSHELL_OT_fabrication_trim,
+    GRIDSHELL_OT_select_offending_faces,
+    GRIDSHELL_OT_drag_vertex,
+    GRIDSHELL_OT_polish,
+    GRIDSHELL_OT_resolve_edits,
 )
 
 #: (menu, draw function) pairs: File > Import / Export.
 MENUS = (
     ("TOPBAR_MT_file_import", import_web.menu_func),
     ("TOPBAR_MT_file_export", export_web.menu_func),
+    ("TOPBAR_MT_file_export", export_fabrication.menu_func),
 )
 
 
 def register() -> None:
     props.register()
+    fab_props.register()
     for cls in classes:
         bpy.utils.register_class(cls)
+    live_guide.register()
+    drag_tool.register()
     for menu, func in MENUS:
         getattr(bpy.types, menu).append(func)
 
 
 def unregister() -> None:
+    drag_tool.unregister()
+    live_guide.unregister()
     for menu, func in MENUS:
         getattr(bpy.types, menu).remove(func)
     for cls in reversed(classes):
         bpy.utils.unregister_class(cls)
+    fab_props.unregister()
     props.unregister()

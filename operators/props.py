@@ -89,6 +89,21 @@ class GridshellSettings(bpy.types.PropertyGroup):
                             description="First strip: tilt of the triangles at the end, degrees")
     faces: EnumProperty(name="Faces", items=FACE_ITEMS, default="TRIS",
                         description="Faces of new web meshes")
+    # interactive design (issue 4): Drag Web Vertex, Live Guide, Re-solve
+    isometric: BoolProperty(name="Isometric", default=False,
+                            description="GGG webs: Drag Web Vertex holds every quad's diagonal "
+                                        "lengths and their dot product (paper Eq. 24) instead "
+                                        "of the web energy; Polish afterwards")
+    live_guide: BoolProperty(name="Live Guide", default=False,
+                             description="Re-solve the active web automatically (throttled) "
+                                         "after each edit of its guide curve")
+    guide_angle: FloatProperty(name="Guide Angle", default=0.0, min=-89.0, max=89.0,
+                               description="Alignment of the guide's first edge from the "
+                                           "normal towards V_0's tangent, degrees (paper §3.2); "
+                                           "0 and rotation 0: the guide as drawn")
+    guide_rotation: FloatProperty(name="Guide Rotation", default=0.0, min=-180.0, max=180.0,
+                                  description="Rotation of the guide about its first edge, "
+                                              "degrees (paper §3.2)")
 
 
 class GridshellWeb(bpy.types.PropertyGroup):

@@ -4,13 +4,15 @@ from __future__ import annotations
 
 import bpy
 
-from . import runner, webstate
+from . import live_guide, runner, webstate
 from .base import SolverOperator, active_web, poll_active_web, restore_start
 
 
 def make_resolve_job(context):
     obj = active_web(context)
     session = webstate.load_session(obj)
+    # the guide as its curve now is, with the panel's angle and rotation (issue 4)
+    guide_note = live_guide.refresh_for_resolve(context, obj, session)
 
     def steps():
         # tolerance 0: optimize the total energy with the (possibly changed)
@@ -23,6 +25,9 @@ def make_resolve_job(context):
         webstate.store(o, session, reset=True)
         webstate.evaluate_and_show(o, session, job.seconds)
         job.finish_message = "re-solved " + webstate.summary(o)
+        live_guide.set_guide_warning(o, session)
+        if guide_note:
+            job.finish_message += f"; note: {guide_note}"
 
     total = max(obj.gridshell.iterations, 1)
     return runner.Job(obj.name, session, steps(), total=total, unit="iteration",

@@ -1,0 +1,296 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Drag Web Vertex: the modal tool (issue 4), thin glue around ``drag_logic``.
+
+Click a web vertex and move the mouse: every move runs the solver's warm
+started drag step (3 iterations) with the vertex pulled to the point under
+the mouse in the view plane through it, and writes the coordinates back.
+Shift-click pins or unpins a vertex (the pins are kept on the web object,
+``obj["gridshell_pins"]``); A switches the first strip's approximation;
+right click or Esc restores the mesh exactly; release commits one undo step.
+
+:func:`begin` does everything ``invoke`` does except adding the modal
+handler, and ``modal`` reads only ``op._tool`` and friends, so the tests
+drive both with a stand-in operator and stand-in events.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+import bpy
+from bpy.props import BoolProperty, FloatProperty, FloatVectorProperty, IntProperty
+
+from ..solver import drag as DR
+from ..solver import iso as ISO
+from . import drag_logic as DL
+from . import runner, webmesh, webstate
+from .runner import error_line
+
+PINS_KEY = "gridshell_pins"
+HELP = ("Drag Web Vertex: LMB drag a vertex · Shift+LMB pin/unpin · "
+        "A approximation on/off · RMB/Esc cancel")
+
+
+# ---------------------------------------------------------------------------
+# pins and coordinates
+# ---------------------------------------------------------------------------
+
+def load_pins(obj) -> list:
+    """Pinned vertex ids stored on the web (ids out of range are dropped)."""
+    pins = obj.get(PINS_KEY)
+    if pins is None:
+        return []
+    n = len(obj.data.vertices)
+    return sorted({int(v) for v in pins if 0 <= int(v) < n})
+
+
+def store_pins(obj, pins) -> None:
+    pins = sorted({int(v) for v in pins})
+    if pins:
+        obj[PINS_KEY] = np.asarray(pins, dtype=np.int32)
+    elif PINS_KEY in obj:
+        del obj[PINS_KEY]
+
+
+def read_co32(me) -> np.ndarray:
+    """The mesh's coordinates exactly as stored (float32, flat)."""
+    co = np.empty(len(me.vertices) * 3, dtype=np.float32)
+    me.vertices.foreach_get("co", co)
+    return co
+
+
+def write_co32(me, co) -> None:
+    me.vertices.foreach_set("co", co)
+    me.update()
+
+
+def local_matrix(rv3d, obj) -> np.ndarray:
+    """Mesh coordinates -> clip coordinates of the region."""
+    return np.array(rv3d.perspective_matrix, float) @ np.array(obj.matrix_world, float)
+
+
+# ---------------------------------------------------------------------------
+# the operator's steps (plain functions on ``op``: a stand-in works too)
+# ---------------------------------------------------------------------------
+
+def _fail(op, message):
+    op.report({"ERROR"}, message)
+    return {"CANCELLED"}
+
+
+def _status(context, text):
+    ws = getattr(context, "workspace", None)
+    if ws is not None:
+        ws.status_text_set(text)
+
+
+def _redraw(context):
+    area = getattr(context, "area", None)
+    if area is not None:
+        area.tag_redraw()
+
+
+def begin(op, context, event):
+    """Check the input and set up the drag; handles the invoking event when
+    it is a mouse press (the toolbar tool). Returns the operator result; on
+    {'RUNNING_MODAL'} the caller adds the modal handler. Nothing is changed
+    before the first mouse move."""
+    obj = getattr(context, "active_object", None)
+    if obj is None:
+        return _fail(op, "Drag Web Vertex: no active object; select a Gridshell web")
+    if not webstate.is_web(obj):
+        return _fail(op, f"Drag Web Vertex: '{obj.name}' is not a Gridshell web; "
+                         "select a web built by Build Web")
+    area, region = getattr(context, "area", None), getattr(context, "region", None)
+    space = getattr(context, "space_data", None)
+    if area is None or area.type != "VIEW_3D" or region is None or region.type != "WINDOW":
+        return _fail(op, "Drag Web Vertex works in the 3D View: run it with the mouse over a 3D View")
+    try:
+        DL.check_region(region.width, region.height)
+        session = webstate.load_session(obj)
+        gs = context.scene.gridshell
+        iso = bool(gs.isometric)
+        if iso and session.kind != "GGG":
+            op.report({"WARNING"}, f"isometric dragging is for GGG webs; '{obj.name}' is "
+                                   f"{session.kind}: dragging with its full energy")
+            iso = False
+        tool = DL.DragTool(session, local_matrix(space.region_3d, obj),
+                           (region.width, region.height), load_pins(obj),
+                           approximate=op.approximate, isometric=iso,
+                           iterations=op.iterations, radius=op.radius)
+    except Exception as exc:  # noqa: BLE001 - bad input: one line, mesh untouched
+        return _fail(op, "Drag Web Vertex: " + error_line(exc))
+    op._tool = tool
+    op._obj_name = obj.name
+    op._co0 = read_co32(obj.data)
+    op._t0 = time.perf_counter()
+    op._oneshot = False
+    op._moves = 0
+    runner.RUNNING.add(obj.name)
+    if event is not None and event.type == "LEFTMOUSE" and event.value == "PRESS":
+        op._oneshot = True  # the tool: this click picks (or pins)
+        return modal(op, context, event)
+    _status(context, HELP)
+    return {"RUNNING_MODAL"}
+
+
+def _end(op, context):
+    runner.RUNNING.discard(op._obj_name)
+    _status(context, None)
+    _redraw(context)
+
+
+def _restore(op, context):
+    obj = bpy.data.objects.get(op._obj_name)
+    if obj is not None and len(obj.data.vertices) * 3 == op._co0.size:
+        write_co32(obj.data, op._co0)
+
+
+def modal(op, context, event):
+    tool: DL.DragTool = op._tool
+    mouse = (event.mouse_region_x, event.mouse_region_y)
+    try:
+        obj = bpy.data.objects.get(op._obj_name)
+        if obj is None:
+            raise DR.InputError(f"the web '{op._obj_name}' was deleted during the drag")
+        action = tool.handle(event.type, event.value, mouse, shift=bool(getattr(event, "shift", False)),
+                             ctrl=bool(getattr(event, "ctrl", False) or getattr(event, "oskey", False)))
+        if action == DL.MOVED:
+            op._moves += 1
+            webmesh.write_coords(obj.data, tool.session.P)
+            _status(context, f"{HELP} | {tool.message}")
+            _redraw(context)
+            return {"RUNNING_MODAL"}
+        if action == DL.STARTED:
+            _status(context, f"{HELP} | {tool.message}")
+            return {"RUNNING_MODAL"}
+        if action in (DL.PINNED, DL.APPROX):
+            if action == DL.PINNED:
+                store_pins(obj, tool.pinned)
+            op.report({"INFO"}, tool.message)
+            if op._oneshot and tool.state == DL.IDLE:
+                _end(op, context)
+                return {"FINISHED"}
+            _status(context, f"{HELP} | {tool.message}")
+            _redraw(context)
+            return {"RUNNING_MODAL"}
+        if action == DL.MISS:
+            if op._oneshot:
+                _end(op, context)
+                return {"CANCELLED", "PASS_THROUGH"}
+            _status(context, f"{HELP} | {tool.message}")
+            return {"RUNNING_MODAL"}
+        if action == DL.COMMIT:
+            finish(op, context, obj)
+            _end(op, context)
+            return {"FINISHED"}
+        if action == DL.CANCEL:
+            _restore(op, context)
+            _end(op, context)
+            op.report({"INFO"}, "drag cancelled: the web is as it was")
+            return {"CANCELLED"}
+        if action == DL.PASS:
+            return {"PASS_THROUGH"}
+        return {"RUNNING_MODAL"}
+    except Exception as exc:  # noqa: BLE001 - restore the web, one line
+        if tool.drag is not None and not tool.drag.done:
+            tool.drag.cancel()
+        _restore(op, context)
+        _end(op, context)
+        op.report({"ERROR"}, "Drag Web Vertex: " + error_line(exc) + "; the web is as it was")
+        return {"CANCELLED"}
+
+
+def finish(op, context, obj) -> None:
+    """Store the committed drag on the web and report it."""
+    tool: DL.DragTool = op._tool
+    session = tool.session
+    if tool.drag is None or tool.drag.moves == 0:
+        _restore(op, context)
+        op.report({"INFO"}, "no move: the web is unchanged")
+        return
+    webmesh.write_coords(obj.data, session.P)
+    webstate.store(obj, session, reset=False)
+    webstate.evaluate_and_show(obj, None, time.perf_counter() - op._t0)
+    obj.gridshell.status = "isometric drag" if tool.isometric else "drag"
+    msg = (f"dragged {tool.vertex_label(tool.vertex)} ({tool.drag.moves} moves): "
+           + webstate.summary(obj))
+    if tool.isometric:
+        dev = ISO.iso_deviation(session.P, tool.drag._start[0])
+        msg += (f"; isometry kept within {max(dev.values()):.2g} (relative); "
+                "Polish returns it to an accurate GGG web")
+    op.report({"INFO"}, msg)
+
+
+def scripted_drag(op, context):
+    """``execute``: one drag step from a script: vertex ``op.vertex`` to
+    ``op.target`` (the web object's local coordinates), with the stored pins."""
+    obj = getattr(context, "active_object", None)
+    if not webstate.is_web(obj):
+        return _fail(op, f"Drag Web Vertex: {'no active object' if obj is None else repr(obj.name)}"
+                         " is not a Gridshell web")
+    if op.vertex < 0:
+        return _fail(op, "Drag Web Vertex is interactive: invoke it in a 3D View, or give "
+                         "vertex= and target= for a scripted drag")
+    t0 = time.perf_counter()
+    try:
+        session = webstate.load_session(obj)
+        iso = bool(context.scene.gridshell.isometric) and session.kind == "GGG"
+        d = DR.Drag(session, op.vertex, [p for p in load_pins(obj) if p != op.vertex],
+                    approximate=op.approximate, isometric=iso, iterations=op.iterations)
+        d.move(np.array(op.target, float))
+        d.commit()
+    except Exception as exc:  # noqa: BLE001
+        return _fail(op, "Drag Web Vertex: " + error_line(exc))
+    if not np.all(np.isfinite(session.P)):
+        return _fail(op, "Drag Web Vertex: the solver produced non-finite coordinates; nothing was kept")
+    webmesh.write_coords(obj.data, session.P)
+    webstate.store(obj, session, reset=False)
+    webstate.evaluate_and_show(obj, None, time.perf_counter() - t0)
+    obj.gridshell.status = "isometric drag" if iso else "drag"
+    op.report({"INFO"}, f"dragged vertex {op.vertex}: " + webstate.summary(obj))
+    return {"FINISHED"}
+
+
+class GRIDSHELL_OT_drag_vertex(bpy.types.Operator):
+    """Drag a vertex of the active web; the web re-solves live (Shift-click: pin/unpin, A: first-strip approximation on/off, RMB/Esc: cancel)"""
+
+    bl_idname = "gridshell.drag_vertex"
+    bl_label = "Drag Web Vertex"
+    bl_options = {"REGISTER", "UNDO", "BLOCKING"}
+
+    approximate: BoolProperty(
+        name="Approximate First Strip", default=True,
+        description="Keep the first strip's approximation (off: the first curve itself can be edited)")
+    iterations: IntProperty(name="Iterations per Move", default=DR.DRAG_ITERATIONS, min=1, soft_max=20,
+                            description="Warm-started solver iterations per mouse move")
+    radius: FloatProperty(name="Pick Radius", default=60.0, min=0.0, soft_max=500.0, subtype="PIXEL",
+                          description="Only vertices this close to the mouse are picked (0: any)")
+    vertex: IntProperty(name="Vertex", default=-1, min=-1, options={"SKIP_SAVE"},
+                        description="Scripting: the vertex to drag (-1: interactive)")
+    target: FloatVectorProperty(name="Target", size=3, subtype="XYZ", options={"SKIP_SAVE"},
+                                description="Scripting: where the vertex goes (object coordinates)")
+
+    @classmethod
+    def poll(cls, context):
+        if context.mode != "OBJECT":
+            cls.poll_message_set("Switch to Object Mode")
+            return False
+        obj = getattr(context, "active_object", None)
+        if obj is not None and obj.name in runner.RUNNING:
+            cls.poll_message_set("The solver is working on this web")
+            return False
+        return True
+
+    def invoke(self, context, event):
+        result = begin(self, context, event)
+        if "RUNNING_MODAL" in result:
+            context.window_manager.modal_handler_add(self)
+        return result
+
+    def modal(self, context, event):
+        return modal(self, context, event)
+
+    def execute(self, context):
+        return scripted_drag(self, context)

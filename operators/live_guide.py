@@ -1,0 +1,281 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Guide-curve steering: the guide re-read from its curve object (with the
+panel's alignment angle and rotation) for Re-solve, and Live Guide, which
+re-solves the active web after each edit of its guide curve.
+
+Live Guide is a ``depsgraph_update_post`` handler that only calls
+:func:`live_update`, a plain function (tested headless with an explicit
+clock): it compares a cheap key of the guide (its control points, transform,
+modifiers and the two sliders) with the key it last solved for, and re-solves
+at most every :data:`MIN_INTERVAL` seconds for at most :data:`BUDGET` seconds
+of solver work, so Blender stays responsive while the user drags a control
+point. A change inside the interval is picked up by a one-shot timer. Writing
+the result updates the depsgraph again; the key is then unchanged, so the
+handler does nothing.
+
+The guide belongs to the web: its object is the one named in the web's
+design (``obj.gridshell.design["guide"]``), and the web's stored guide
+(``guide_points``, ``guide_column``) says which boundary column it steers.
+"""
+from __future__ import annotations
+
+import json
+import time
+
+import numpy as np
+
+import bpy
+from bpy.app.handlers import persistent
+
+from ..solver import curves as CV
+from ..solver import guide as GD
+from ..solver import optimize as OPT
+from ..solver.errors import InputError
+from . import checks, readers, runner, webmesh, webstate
+
+#: Seconds between two live re-solves at least (throttle).
+MIN_INTERVAL = 0.25
+#: Seconds of solver work per live re-solve at most, and its iteration cap.
+BUDGET = 0.15
+ITERATIONS = 10
+#: Follow-up rounds (timers) while a live re-solve has not settled.
+MAX_ROUNDS = 6
+
+#: Warning prefixes this module writes into ``obj.gridshell.warning``.
+_OWN_WARNINGS = ("guide binormals", "Live Guide:")
+
+
+class GuideMissing(InputError):
+    """The web's guide curve object no longer exists."""
+
+
+# ---------------------------------------------------------------------------
+# the guide of a web
+# ---------------------------------------------------------------------------
+
+def guide_name(obj):
+    """Name of the web's guide curve object (from its design), or None."""
+    try:
+        d = json.loads(obj.gridshell.design) if obj.gridshell.design else {}
+    except json.JSONDecodeError:
+        return None
+    name = d.get("guide")
+    return name if isinstance(name, str) and name else None
+
+
+def has_guide(obj) -> bool:
+    st = obj.get(webstate.STATE_KEY)
+    return st is not None and "guide_points" in st
+
+
+def fresh_guide(obj, session, depsgraph, angle: float = 0.0, rotation: float = 0.0) -> OPT.Guide:
+    """The web's guide as its curve object now is, in the web's mesh
+    coordinates, aligned at the end of V_0 by ``angle``/``rotation`` (degrees;
+    both 0: as drawn) and steering the column the stored guide steers.
+    GuideMissing if the curve object was deleted; InputError for a bad curve."""
+    if session.guide is None:
+        raise InputError(f"web '{obj.name}' was built without a guide curve")
+    name = guide_name(obj)
+    gob = bpy.data.objects.get(name) if name else None
+    if gob is None:
+        raise GuideMissing(f"the guide curve {repr(name) if name else ''} of web '{obj.name}' "
+                           "was deleted (or renamed)")
+    G, _ = readers.read_curve(gob, depsgraph, "guide curve")
+    Minv = np.linalg.inv(readers.world_matrix(obj))
+    G = readers.to_world(G, Minv)
+    G = CV.check_curve(G, name=f"guide curve '{gob.name}'")
+    CV.check_no_inflection(G, name=f"guide curve '{gob.name}'",
+                           reason="a guide curve must be free of inflections (paper §3.2)")
+    col = int(session.guide.column)
+    if angle or rotation:
+        V0 = session.P[0]
+        G = GD.align_guide(G - G[0] + V0[col], V0, session.kind, float(angle), float(rotation))
+    return OPT.Guide(G, col)
+
+
+def guide_key(obj, scene):
+    """Changes when the guide curve, its placement or the sliders change."""
+    name = guide_name(obj)
+    gob = bpy.data.objects.get(name) if name else None
+    gs = scene.gridshell
+    if gob is None:
+        return ("missing", name)
+    if gob.type != "CURVE":
+        return ("not a curve", name)
+    return (checks._curve_key(gob), round(gs.guide_angle, 6), round(gs.guide_rotation, 6),
+            tuple(tuple(r) for r in obj.matrix_world))
+
+
+def refresh_for_resolve(context, obj, session) -> str:
+    """Re-solve: the session takes the guide as its curve now is (with the
+    panel's angle and rotation). Returns a note for the report ("" if none).
+    A deleted guide object keeps the stored guide."""
+    if session.guide is None:
+        return ""
+    gs = context.scene.gridshell
+    try:
+        session.guide = fresh_guide(obj, session, context.evaluated_depsgraph_get(),
+                                    gs.guide_angle, gs.guide_rotation)
+    except GuideMissing as exc:
+        return f"{exc}: re-solved with the stored guide"
+    return ""
+
+
+def set_guide_warning(obj, session, extra: str = "") -> None:
+    """Replace this module's warnings on the web by the current ones."""
+    pg = obj.gridshell
+    try:
+        w = checks.guide_warning(session.P, session.kind, session.guide) if session else ""
+    except Exception:  # noqa: BLE001 - a check must never lose the web
+        w = ""
+    parts = [p for p in pg.warning.split("; ") if p and not p.startswith(_OWN_WARNINGS)]
+    parts += [x for x in (extra, w) if x]
+    new = "; ".join(parts)
+    if pg.warning != new:
+        pg.warning = new
+
+
+# ---------------------------------------------------------------------------
+# Live Guide
+# ---------------------------------------------------------------------------
+
+class LiveState:
+    """What Live Guide remembers between depsgraph updates."""
+
+    def __init__(self):
+        self.keys = {}    # web name -> guide key last handled
+        self.more = {}    # web name -> follow-up rounds left (not settled yet)
+        self.last_time = -np.inf
+        self.busy = False
+
+    def reset(self):
+        self.__init__()
+
+
+STATE = LiveState()
+
+
+def live_update(scene, view_layer, depsgraph, now: float | None = None, state: LiveState = STATE):
+    """One Live Guide check for the active web. Returns (status, message):
+
+    * "off", "no_web", "no_guide", "busy", "unchanged": nothing done;
+    * "throttled": the guide changed within :data:`MIN_INTERVAL` of the last
+      re-solve; call again later (the handler sets a timer);
+    * "solved": the web was re-solved for the new guide and written back;
+    * "error": the guide is unusable (deleted, inflection, ...): the web is
+      untouched and the message says why (also in the web's warning).
+    """
+    now = time.perf_counter() if now is None else now
+    gs = scene.gridshell
+    if not gs.live_guide:
+        return "off", ""
+    obj = view_layer.objects.active
+    if not webstate.is_web(obj):
+        return "no_web", ""
+    if not has_guide(obj):
+        return "no_guide", ""
+    if obj.mode != "OBJECT" or obj.name in runner.RUNNING:
+        return "busy", ""
+    key = guide_key(obj, scene)
+    resume = state.more.get(obj.name, 0) > 0
+    if key == state.keys.get(obj.name) and not resume:
+        return "unchanged", ""
+    if key[0] == "missing":
+        state.keys[obj.name] = key
+        state.more.pop(obj.name, None)
+        msg = (f"Live Guide: the guide curve {repr(key[1]) if key[1] else ''} of web "
+               f"'{obj.name}' was deleted; the web is unchanged (turn Live Guide off, or "
+               "rebuild the web with a guide)")
+        set_guide_warning(obj, None, msg)
+        return "error", msg
+    if now - state.last_time < MIN_INTERVAL:
+        return "throttled", ""
+    state.keys[obj.name] = key
+    try:
+        session = webstate.load_session(obj)
+        guide = fresh_guide(obj, session, depsgraph, gs.guide_angle, gs.guide_rotation)
+    except Exception as exc:  # noqa: BLE001 - the web stays as it is
+        state.more.pop(obj.name, None)
+        msg = f"Live Guide: {runner.error_line(exc)}; the web is unchanged"
+        set_guide_warning(obj, None, msg)
+        return "error", msg
+    old = session.guide
+    same = (old is not None and old.column == guide.column and old.points.shape == guide.points.shape
+            and np.allclose(old.points, guide.points, rtol=0, atol=1e-9 * session.L))
+    if same and not resume:
+        set_guide_warning(obj, session)
+        return "unchanged", ""
+    session.guide = guide
+    t0 = time.perf_counter()
+    steps = session.optimize_steps(ITERATIONS, tolerance=0.0)
+    try:
+        for _ in steps:
+            if time.perf_counter() - t0 > BUDGET:
+                break
+    finally:
+        steps.close()
+    if not np.all(np.isfinite(session.P)):
+        state.more.pop(obj.name, None)
+        msg = "Live Guide: the solver produced non-finite coordinates; the web is unchanged"
+        set_guide_warning(obj, None, msg)
+        return "error", msg
+    settled = session.status in ("tolerance", "rtol", "no_progress")
+    rounds = state.more.get(obj.name, MAX_ROUNDS + 1) - 1 if resume else MAX_ROUNDS
+    if settled or rounds <= 0:
+        state.more.pop(obj.name, None)
+    else:
+        state.more[obj.name] = rounds
+    webmesh.write_coords(obj.data, session.P)
+    webstate.store(obj, session, reset=False)
+    webstate.evaluate_and_show(obj, None, time.perf_counter() - t0)
+    obj.gridshell.status = "live guide" + ("" if settled else " (settling)")
+    set_guide_warning(obj, session)
+    state.last_time = now
+    return "solved", f"Live Guide: re-solved '{obj.name}': E_c {obj.gridshell.E_c:.3g}"
+
+
+def _tick():
+    """One-shot timer: a throttled or unsettled change (GUI Blender only)."""
+    ctx = bpy.context
+    _run(ctx.scene, ctx.view_layer, ctx.evaluated_depsgraph_get())
+    return None
+
+
+def _run(scene, view_layer, depsgraph):
+    if STATE.busy:
+        return
+    STATE.busy = True
+    try:
+        status, msg = live_update(scene, view_layer, depsgraph)
+    except Exception as exc:  # noqa: BLE001 - a handler must never raise
+        status, msg = "error", f"Live Guide: {runner.error_line(exc)}"
+    finally:
+        STATE.busy = False
+    if msg:
+        print(f"Gridshell: {msg}")
+    obj = view_layer.objects.active
+    more = obj is not None and STATE.more.get(obj.name, 0) > 0
+    if (status == "throttled" or (status == "solved" and more)) \
+            and not bpy.app.timers.is_registered(_tick):
+        bpy.app.timers.register(_tick, first_interval=MIN_INTERVAL)
+
+
+@persistent
+def on_depsgraph_update(scene, depsgraph):
+    gs = getattr(scene, "gridshell", None)
+    if gs is None or not gs.live_guide:
+        return
+    _run(scene, bpy.context.view_layer, depsgraph)
+
+
+def register() -> None:
+    if on_depsgraph_update not in bpy.app.handlers.depsgraph_update_post:
+        bpy.app.handlers.depsgraph_update_post.append(on_depsgraph_update)
+
+
+def unregister() -> None:
+    if on_depsgraph_update in bpy.app.handlers.depsgraph_update_post:
+        bpy.app.handlers.depsgraph_update_post.remove(on_depsgraph_update)
+    if bpy.app.timers.is_registered(_tick):
+        bpy.app.timers.unregister(_tick)
+    STATE.reset()

@@ -1,0 +1,43 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Interactive design of the active web (issue 4): dragging, isometric
+editing and Polish, Re-solve Keeping Edits, guide steering."""
+import bpy
+
+from .main import GridshellPanel, draw_message
+from .web import active_web
+
+
+class GRIDSHELL_PT_design(GridshellPanel, bpy.types.Panel):
+    bl_idname = "GRIDSHELL_PT_design"
+    bl_label = "Design"
+    bl_parent_id = "GRIDSHELL_PT_web"
+
+    def draw(self, context):
+        obj = active_web(context)
+        pg = obj.gridshell
+        gs = context.scene.gridshell
+        layout = self.layout
+
+        col = layout.column(align=True)
+        col.operator("gridshell.drag_vertex", icon="VIEW_PAN")
+        pins = obj.get("gridshell_pins")
+        if pins is not None and len(pins):
+            col.label(text=f"{len(pins)} pinned vertices (Shift-click to unpin)", icon="PINNED")
+        row = layout.row(align=True)
+        sub = row.row(align=True)
+        sub.active = pg.kind == "GGG"
+        sub.prop(gs, "isometric")
+        row.operator("gridshell.polish", icon="SHADERFX")
+        if gs.isometric and pg.kind != "GGG":
+            draw_message(layout, "Isometric editing is for GGG webs", icon="INFO")
+        layout.operator("gridshell.resolve_edits", icon="EDITMODE_HLT")
+
+        st = obj.get("gridshell_state")
+        if st is not None and "guide_points" in st:
+            box = layout.box()
+            box.label(text="Guide Curve", icon="CURVE_DATA")
+            box.prop(gs, "live_guide")
+            col = box.column(align=True)
+            col.prop(gs, "guide_angle")
+            col.prop(gs, "guide_rotation")
+            box.operator("gridshell.resolve", icon="FILE_REFRESH")

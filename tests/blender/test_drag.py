@@ -1,0 +1,462 @@
+"""Interactive design (issue 4): Drag Web Vertex driven with stand-in events,
+Polish, Re-solve Keeping Edits, Live Guide and the guide sliders."""
+from __future__ import annotations
+
+import sys
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+import bpy
+
+from gs_helpers import MODULE, RecordingLayout, build, check_consistent, make_curve, stored_P, web_array
+
+GOOD_GUIDE = [(0, 0, 0), (0.0, 0.3, 0.3), (0.0, 0.5, 0.7), (0.0, 0.55, 1.2)]
+
+
+def mod(name):
+    return sys.modules[f"{MODULE}.operators.{name}"]
+
+
+def ev(type_, value="NOTHING", x=0.0, y=0.0, shift=False, ctrl=False):
+    return SimpleNamespace(type=type_, value=value, mouse_region_x=x, mouse_region_y=y,
+                           shift=shift, ctrl=ctrl, alt=False, oskey=False)
+
+
+class StandIn(SimpleNamespace):
+    """Plays the operator instance (its properties and report)."""
+
+    def __init__(self, **kw):
+        props = dict(approximate=True, iterations=3, radius=60.0, vertex=-1, target=(0.0, 0.0, 0.0))
+        super().__init__(reports=[], **{**props, **kw})
+
+    def report(self, kind, message):
+        self.reports.append((next(iter(kind)), message))
+
+
+def view3d():
+    win = bpy.context.window
+    area = next(a for a in win.screen.areas if a.type == "VIEW_3D")
+    region = next(r for r in area.regions if r.type == "WINDOW")
+    return win, area, region, area.spaces.active.region_3d
+
+
+def override():
+    win, area, region, _ = view3d()
+    return bpy.context.temp_override(window=win, area=area, region=region)
+
+
+def screen_xy(web, v):
+    """Region pixel position of web vertex v (bpy_extras, the reference)."""
+    from bpy_extras import view3d_utils
+
+    _, _, region, rv3d = view3d()
+    co = web.matrix_world @ web.data.vertices[v].co
+    p = view3d_utils.location_3d_to_region_2d(region, rv3d, co)
+    return float(p.x), float(p.y)
+
+
+def co32(obj):
+    co = np.empty(len(obj.data.vertices) * 3, np.float32)
+    obj.data.vertices.foreach_get("co", co)
+    return co
+
+
+def drive(op, events, first=None):
+    """begin() (invoke without the modal handler), then modal() per event."""
+    cls = bpy.types.GRIDSHELL_OT_drag_vertex
+    out = []
+    with override():
+        r = mod("drag_vertex").begin(op, bpy.context, first)
+        out.append(r)
+        for e in events:
+            if "RUNNING_MODAL" not in r:
+                break
+            r = cls.modal(op, bpy.context, e)
+            out.append(r)
+    return out
+
+
+@pytest.fixture(autouse=True)
+def no_running_leftovers():
+    yield
+    sys.modules[f"{MODULE}.operators.runner"].RUNNING.clear()
+    bpy.context.scene.gridshell.live_guide = False
+
+
+V = 4 * 14 + 7  # an interior vertex of the 6 x 14 test web
+
+
+# ---------------------------------------------------------------------------
+# pick and view plane against bpy_extras
+# ---------------------------------------------------------------------------
+
+def test_pick_and_view_plane_agree_with_view3d_utils():
+    from bpy_extras import view3d_utils
+
+    web = build(curve=make_curve(), kind="GGG")
+    web.location = (0.3, -0.2, 0.1)  # a transform: picking works in mesh coordinates
+    bpy.context.view_layer.update()
+    DR = sys.modules[f"{MODULE}.solver.drag"]
+    _, _, region, rv3d = view3d()
+    M = mod("drag_vertex").local_matrix(rv3d, web)
+    P = web_array(web)
+    xy, _ = DR.project(P.reshape(-1, 3), M, (region.width, region.height))
+    ref = np.array([screen_xy(web, v) for v in range(len(web.data.vertices))])
+    assert np.abs(xy - ref).max() < 1e-3
+    assert DR.pick_vertex(P, M, (region.width, region.height), ref[V] + 0.4) == V
+    mouse = ref[V] + (25.0, -10.0)
+    anchor = web.matrix_world @ web.data.vertices[V].co
+    q_ref = np.array(view3d_utils.region_2d_to_location_3d(region, rv3d, mouse, anchor))
+    q = DR.view_plane_point(P.reshape(-1, 3)[V], M, (region.width, region.height), mouse)
+    q_world = np.array(web.matrix_world) @ np.append(q, 1.0)
+    # mathutils works in float32: agreement to its precision at view distance ~18
+    assert np.abs(q_world[:3] - q_ref).max() < 1e-4 * rv3d.view_distance * 5
+    # and exactly (double precision): under the mouse, at the anchor's depth
+    back, w = DR.project(q, M, (region.width, region.height))
+    assert np.abs(back[0] - mouse).max() < 1e-6
+    _, w_anchor = DR.project(P.reshape(-1, 3)[V], M, (region.width, region.height))
+    assert np.allclose(M[2] @ np.append(q, 1) / w[0], M[2] @ np.append(P.reshape(-1, 3)[V], 1) / w_anchor[0])
+
+
+# ---------------------------------------------------------------------------
+# the modal drag
+# ---------------------------------------------------------------------------
+
+def test_press_move_release_drags_and_commits():
+    web = build(curve=make_curve(), kind="GGG")
+    P0 = web_array(web).copy()
+    x, y = screen_xy(web, V)
+    op = StandIn()
+    moves = [ev("MOUSEMOVE", x=x + 6 * k, y=y + 4 * k) for k in range(1, 6)]
+    res = drive(op, [ev("LEFTMOUSE", "PRESS", x, y)] + moves + [ev("LEFTMOUSE", "RELEASE", x + 30, y + 20)])
+    assert res[0] == {"RUNNING_MODAL"}  # invoked from the panel: waits for a press
+    assert res[1:-1] == [{"RUNNING_MODAL"}] * 6
+    assert res[-1] == {"FINISHED"}
+    P = web_array(web)
+    assert np.abs(P - P0).max() > 1e-3
+    # the dragged vertex followed the mouse (on screen)
+    assert np.hypot(*(np.array(screen_xy(web, V)) - (x + 30, y + 20))) < 15
+    check_consistent(web, 6)  # mesh, stored state and results agree
+    assert web.gridshell.status == "drag"
+    assert op.reports[-1][0] == "INFO" and "dragged vertex" in op.reports[-1][1]
+    assert not sys.modules[f"{MODULE}.operators.runner"].RUNNING
+    # the stored state continues: Propagate after a drag (paper Fig. 14)
+    assert bpy.ops.gridshell.propagate(rows=1) == {"FINISHED"}
+    check_consistent(web, 7)
+
+
+@pytest.mark.parametrize("stop", [ev("ESC", "PRESS"), ev("RIGHTMOUSE", "PRESS")], ids=["esc", "rmb"])
+def test_cancel_restores_the_mesh_bit_for_bit(stop):
+    web = build(curve=make_curve(), kind="AGG")
+    before, state = co32(web).copy(), stored_P(web).copy()
+    attrs = web.data.attributes["gridshell_error"].data
+    err = np.array([a.value for a in attrs])
+    x, y = screen_xy(web, V)
+    op = StandIn()
+    press = ev("LEFTMOUSE", "PRESS", x, y)  # the toolbar tool: the click invokes
+    res = drive(op, [ev("MOUSEMOVE", x=x + 20, y=y + 15), ev("MOUSEMOVE", x=x + 40, y=y + 30), stop],
+                first=press)
+    assert res[:3] == [{"RUNNING_MODAL"}] * 3 and res[-1] == {"CANCELLED"}
+    assert np.array_equal(co32(web), before)  # bit for bit
+    assert np.array_equal(stored_P(web), state)
+    assert np.array_equal(np.array([a.value for a in web.data.attributes["gridshell_error"].data]), err)
+
+
+def test_mesh_moves_during_the_drag_and_ctrl_z_is_blocked():
+    web = build(curve=make_curve(), kind="GGG")
+    before = co32(web).copy()
+    x, y = screen_xy(web, V)
+    op = StandIn()
+    res = drive(op, [ev("MOUSEMOVE", x=x + 30, y=y), ev("Z", "PRESS", ctrl=True)],
+                first=ev("LEFTMOUSE", "PRESS", x, y))
+    assert res == [{"RUNNING_MODAL"}] * 3
+    assert not np.array_equal(co32(web), before)  # written back live
+    with override():
+        assert bpy.types.GRIDSHELL_OT_drag_vertex.modal(op, bpy.context, ev("ESC", "PRESS")) == {"CANCELLED"}
+    assert np.array_equal(co32(web), before)
+
+
+def test_shift_click_pins_and_pinned_vertices_hold():
+    web = build(curve=make_curve(), kind="GGG")
+    pin = 3 * 14 + 9
+    px, py = screen_xy(web, pin)
+    op = StandIn()
+    # the tool: a Shift-click pins and finishes (one undo step)
+    assert drive(op, [], first=ev("LEFTMOUSE", "PRESS", px, py, shift=True)) == [{"FINISHED"}]
+    assert list(web["gridshell_pins"]) == [pin]
+    before = co32(web).reshape(-1, 3)[pin].copy()
+    x, y = screen_xy(web, V)
+    op = StandIn()
+    res = drive(op, [ev("MOUSEMOVE", x=x + 25, y=y + 25), ev("LEFTMOUSE", "RELEASE", x + 25, y + 25)],
+                first=ev("LEFTMOUSE", "PRESS", x, y))
+    assert res[-1] == {"FINISHED"}
+    assert np.array_equal(co32(web).reshape(-1, 3)[pin], before)
+    # in a running modal (panel button), Shift-click toggles without finishing
+    op = StandIn()
+    res = drive(op, [ev("LEFTMOUSE", "PRESS", px, py, shift=True), ev("ESC", "PRESS")])
+    assert res == [{"RUNNING_MODAL"}, {"RUNNING_MODAL"}, {"CANCELLED"}]
+    assert "gridshell_pins" not in web
+
+
+def test_a_click_away_from_the_web_passes_through():
+    web = build(curve=make_curve(), kind="GGG")
+    before = co32(web).copy()
+    op = StandIn(radius=5.0)
+    res = drive(op, [], first=ev("LEFTMOUSE", "PRESS", 2.0, 2.0))
+    assert res == [{"CANCELLED", "PASS_THROUGH"}]
+    assert np.array_equal(co32(web), before)
+
+
+def test_non_web_object_is_refused():
+    me = bpy.data.meshes.new("Plane")
+    me.from_pydata([(0, 0, 0), (1, 0, 0), (1, 1, 0)], [], [(0, 1, 2)])
+    obj = bpy.data.objects.new("Plane", me)
+    bpy.context.scene.collection.objects.link(obj)
+    bpy.context.view_layer.objects.active = obj
+    before = co32(obj).copy()
+    op = StandIn()
+    assert drive(op, [], first=ev("LEFTMOUSE", "PRESS", 10, 10)) == [{"CANCELLED"}]
+    assert op.reports == [("ERROR", "Drag Web Vertex: 'Plane' is not a Gridshell web; "
+                                    "select a web built by Build Web")]
+    assert np.array_equal(co32(obj), before)
+    with pytest.raises(RuntimeError, match="not a Gridshell web"):
+        bpy.ops.gridshell.drag_vertex(vertex=0, target=(0, 0, 1))
+
+
+def test_web_with_deleted_vertices_is_refused_untouched():
+    import bmesh
+
+    web = build(curve=make_curve(), kind="GGG")
+    bm = bmesh.new()
+    bm.from_mesh(web.data)
+    bm.verts.ensure_lookup_table()
+    bmesh.ops.delete(bm, geom=[bm.verts[5], bm.verts[6]], context="VERTS")
+    bm.to_mesh(web.data)
+    bm.free()
+    before = co32(web).copy()
+    x, y = screen_xy(web, V)
+    op = StandIn()
+    assert drive(op, [], first=ev("LEFTMOUSE", "PRESS", x, y)) == [{"CANCELLED"}]
+    kind, msg = op.reports[-1]
+    assert kind == "ERROR" and "topology was edited" in msg and "82 vertices" in msg
+    assert np.array_equal(co32(web), before)
+
+
+def test_scripted_drag_runs_one_drag_step():
+    web = build(curve=make_curve(), kind="GGG")
+    target = tuple(web_array(web).reshape(-1, 3)[V] + (0.0, 0.0, 0.15))
+    assert bpy.ops.gridshell.drag_vertex(vertex=V, target=target) == {"FINISHED"}
+    assert np.linalg.norm(web_array(web).reshape(-1, 3)[V] - target) < 0.1
+    check_consistent(web, 6)
+    with pytest.raises(RuntimeError, match="interactive"):
+        bpy.ops.gridshell.drag_vertex()
+
+
+# ---------------------------------------------------------------------------
+# isometric dragging and Polish
+# ---------------------------------------------------------------------------
+
+def test_isometric_drag_then_polish():
+    S = sys.modules[f"{MODULE}.solver"]
+    ISO = sys.modules[f"{MODULE}.solver.iso"]
+    web = build(curve=make_curve(), kind="GGG")
+    bpy.context.scene.gridshell.isometric = True
+    P0 = web_array(web).copy()
+    x, y = screen_xy(web, V)
+    op = StandIn()
+    moves = [ev("MOUSEMOVE", x=x + 2 * k, y=y + k) for k in range(1, 5)]
+    res = drive(op, moves + [ev("LEFTMOUSE", "RELEASE", x + 8, y + 4)], first=ev("LEFTMOUSE", "PRESS", x, y))
+    assert res[-1] == {"FINISHED"}
+    assert op._tool.isometric and "isometry kept within" in op.reports[-1][1]
+    P1 = web_array(web).copy()
+    assert np.abs(P1 - P0).max() > 1e-4
+    assert type(op._tool.drag.solver).__name__ == "IsoDragSolver"  # E_iso, not E_c
+    assert np.isfinite(max(ISO.iso_deviation(P1, P0).values()))
+    assert web.gridshell.status == "isometric drag"
+    assert bpy.ops.gridshell.polish(iterations=30) == {"FINISHED"}
+    ev_ = S.evaluate(web_array(web), "GGG")
+    assert ev_.E_c <= 1e-5
+    assert web.gridshell.status.startswith("polished: moved at most")
+    check_consistent(web, 6)
+
+
+def test_polish_refuses_non_ggg_webs():
+    web = build(curve=make_curve(), kind="AGG")
+    before = co32(web).copy()
+    with pytest.raises(RuntimeError, match="GGG"):
+        bpy.ops.gridshell.polish(iterations=5)
+    assert np.array_equal(co32(web), before)
+
+
+# ---------------------------------------------------------------------------
+# Re-solve Keeping Edits
+# ---------------------------------------------------------------------------
+
+def test_resolve_edits_keeps_moved_vertices():
+    web = build(curve=make_curve(), kind="GGG")
+    P0 = web_array(web).copy()
+    target = P0.reshape(-1, 3)[V] + (0.0, 0.0, 0.12)
+    web.data.vertices[V].co = target  # as G in Edit Mode leaves it
+    assert bpy.ops.gridshell.resolve_edits(iterations=15) == {"FINISHED"}
+    P = web_array(web)
+    assert np.linalg.norm(P.reshape(-1, 3)[V] - target) < 0.03
+    assert np.abs(np.delete(P.reshape(-1, 3) - P0.reshape(-1, 3), V, axis=0)).max() > 1e-4  # the web followed
+    assert web.gridshell.status == "edits kept"
+    check_consistent(web, 6)
+    # nothing moved since: a warning, nothing changed
+    assert bpy.ops.gridshell.resolve_edits() == {"CANCELLED"}
+
+
+def test_resolve_edits_in_edit_mode():
+    import bmesh
+
+    web = build(curve=make_curve(), kind="GGG")
+    target = web_array(web).reshape(-1, 3)[V] + (0.0, 0.1, 0.0)
+    bpy.ops.object.mode_set(mode="EDIT")
+    bm = bmesh.from_edit_mesh(web.data)
+    bm.verts.ensure_lookup_table()
+    bm.verts[V].co = target
+    bmesh.update_edit_mesh(web.data)
+    assert bpy.ops.gridshell.resolve_edits() == {"FINISHED"}
+    assert bpy.context.mode == "EDIT_MESH"
+    bpy.ops.object.mode_set(mode="OBJECT")
+    assert np.linalg.norm(web_array(web).reshape(-1, 3)[V] - target) < 0.03
+    check_consistent(web, 6)
+
+
+def test_resolve_edits_refuses_edited_topology():
+    web = build(curve=make_curve(), kind="GGG")
+    web.data.vertices.add(1)
+    before = co32(web).copy()
+    with pytest.raises(RuntimeError, match="topology was edited"):
+        bpy.ops.gridshell.resolve_edits()
+    assert np.array_equal(co32(web), before)
+
+
+# ---------------------------------------------------------------------------
+# guide steering: Live Guide and the sliders
+# ---------------------------------------------------------------------------
+
+@pytest.fixture
+def guided():
+    web = build(curve=make_curve(), guide=make_curve("G", pts=GOOD_GUIDE), kind="AGG")
+    return web, bpy.data.objects["G"]
+
+
+@pytest.fixture
+def no_handler(monkeypatch):
+    """The plain function alone: the registered handler is taken out."""
+    LG = mod("live_guide")
+    hs = bpy.app.handlers.depsgraph_update_post
+    if LG.on_depsgraph_update in hs:
+        hs.remove(LG.on_depsgraph_update)
+    yield LG
+    if LG.on_depsgraph_update not in hs:
+        hs.append(LG.on_depsgraph_update)
+
+
+def live(LG, state, now):
+    ctx = bpy.context
+    return LG.live_update(ctx.scene, ctx.view_layer, ctx.evaluated_depsgraph_get(), now=now, state=state)
+
+
+def test_live_guide_resolves_after_a_guide_edit_throttled(guided, no_handler):
+    LG = no_handler
+    web, g = guided
+    state = LG.LiveState()
+    assert live(LG, state, 100.0) == ("off", "")
+    bpy.context.scene.gridshell.live_guide = True
+    assert live(LG, state, 100.0)[0] == "unchanged"  # the web already follows this guide
+    P0 = co32(web).copy()
+    g.data.splines[0].points[3].co = (0.1, 0.6, 1.25, 1.0)
+    status, msg = live(LG, state, 100.0)
+    assert status == "solved" and "re-solved" in msg
+    assert not np.array_equal(co32(web), P0)
+    st = web["gridshell_state"]
+    assert np.allclose(np.array(st["guide_points"].to_list()).reshape(-1, 3)[3], (0.1, 0.6, 1.25), atol=1e-6)
+    check_consistent(web, web.gridshell.rows)
+    t = 100.0
+    for _ in range(LG.MAX_ROUNDS):  # follow-up rounds (timers) until the web settles
+        if not state.more:
+            break
+        assert live(LG, state, t + 0.01)[0] == "throttled"
+        t += LG.MIN_INTERVAL
+        assert live(LG, state, t)[0] == "solved"
+    assert not state.more
+    assert live(LG, state, t + 0.01)[0] == "unchanged"
+    g.data.splines[0].points[3].co = (0.15, 0.6, 1.3, 1.0)
+    assert live(LG, state, t + 0.1)[0] == "throttled"  # within MIN_INTERVAL of the last solve
+    assert live(LG, state, t + 0.1 + LG.MIN_INTERVAL)[0] == "solved"
+
+
+def test_live_guide_with_a_deleted_guide_reports_and_leaves_the_mesh(guided, no_handler):
+    LG = no_handler
+    web, g = guided
+    state = LG.LiveState()
+    bpy.context.scene.gridshell.live_guide = True
+    assert live(LG, state, 10.0)[0] == "unchanged"
+    before, P = co32(web).copy(), stored_P(web).copy()
+    bpy.data.objects.remove(g)
+    status, msg = live(LG, state, 20.0)
+    assert status == "error"
+    assert "guide curve 'G'" in msg and "deleted" in msg and "unchanged" in msg
+    assert np.array_equal(co32(web), before) and np.array_equal(stored_P(web), P)
+    assert "Live Guide:" in web.gridshell.warning
+    assert live(LG, state, 30.0)[0] == "unchanged"  # reported once
+    # Re-solve keeps the stored guide and says so
+    assert bpy.ops.gridshell.resolve() == {"FINISHED"}
+
+
+def test_live_guide_handler_follows_depsgraph_updates(guided):
+    LG = mod("live_guide")
+    LG.STATE.reset()
+    web, g = guided
+    bpy.context.scene.gridshell.live_guide = True
+    bpy.context.view_layer.update()
+    before = co32(web).copy()
+    g.data.splines[0].points[3].co = (0.1, 0.6, 1.25, 1.0)
+    g.data.update_tag()
+    bpy.context.view_layer.update()  # runs depsgraph_update_post
+    assert not np.array_equal(co32(web), before)
+    assert web.gridshell.status.startswith("live guide")
+    bpy.context.scene.gridshell.live_guide = False
+    LG.STATE.reset()
+
+
+def test_guide_angle_and_rotation_steer_resolve(guided):
+    web, g = guided
+    st = web["gridshell_state"]
+    G0 = np.array(st["guide_points"].to_list()).reshape(-1, 3)
+    P0 = web_array(web).copy()
+    gs = bpy.context.scene.gridshell
+    gs.guide_angle, gs.guide_rotation = 15.0, 10.0
+    assert bpy.ops.gridshell.resolve() == {"FINISHED"}
+    G1 = np.array(web["gridshell_state"]["guide_points"].to_list()).reshape(-1, 3)
+    assert G1.shape == G0.shape and np.abs(G1 - G0).max() > 1e-3
+    assert np.allclose(G1[0], P0[0, int(web["gridshell_state"]["guide_column"])], atol=1e-6)
+    assert np.abs(web_array(web) - P0).max() > 1e-4
+    check_consistent(web, web.gridshell.rows)
+
+
+def test_design_panel_shows_the_interactive_tools(guided):
+    web, _ = guided
+    layout = RecordingLayout()
+    bpy.types.GRIDSHELL_PT_design.draw(SimpleNamespace(layout=layout), bpy.context)
+    assert {"gridshell.drag_vertex", "gridshell.polish", "gridshell.resolve_edits",
+            "gridshell.resolve"} <= set(layout.ops())
+    assert {"isometric", "live_guide", "guide_angle", "guide_rotation"} <= set(layout.props())
+    cls = bpy.types.GRIDSHELL_PT_design
+    assert (cls.bl_space_type, cls.bl_region_type, cls.bl_parent_id) == ("VIEW_3D", "UI", "GRIDSHELL_PT_web")
+
+
+def test_drag_tool_is_in_the_toolbar():
+    win, area, region, _ = view3d()
+    with bpy.context.temp_override(window=win, area=area, region=region):
+        assert bpy.ops.wm.tool_set_by_id(name="gridshell.drag_vertex_tool") == {"FINISHED"}
+        tool = bpy.context.workspace.tools.from_space_view3d_mode("OBJECT")
+        assert tool.idname == "gridshell.drag_vertex_tool"
+        props = tool.operator_properties("gridshell.drag_vertex")
+        assert props.iterations == 3 and props.approximate
+        assert bpy.ops.wm.tool_set_by_id(name="builtin.select_box") == {"FINISHED"}
