@@ -121,7 +121,8 @@ def make_build_job(context, faces=None):
             gw = ""
         if gw:
             notes.append(gw)
-        o.gridshell.warning = "; ".join(notes)
+        own = [p for p in o.gridshell.warning.split("; ") if p.startswith(webstate.OWN_WARNINGS)]
+        o.gridshell.warning = "; ".join(notes + own)
         webmesh.select_only(ctx, o)
         job.finish_message = "built " + webstate.summary(o)
         for note in notes:

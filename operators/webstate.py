@@ -27,6 +27,7 @@ import numpy as np
 
 from .. import solver as S
 from ..solver import design as DS
+from ..solver import meshcheck as MC
 from ..solver import optimize as OPT
 from ..solver.errors import InputError
 from . import webmesh
@@ -186,7 +187,38 @@ def evaluate_and_show(obj, session=None, seconds=None) -> S.Evaluation:
     if seconds is not None:
         pg.seconds = float(seconds)
     webmesh.write_errors(obj.data, ev.vertex_error)
+    notes = [intersection_warning(P)]
+    if session is not None and getattr(session, "stopped", None):
+        notes.append(session.stopped)
+    set_own_warnings(pg, notes)
     return ev
+
+
+#: Prefixes of the warnings :func:`evaluate_and_show` owns in ``pg.warning``
+#: (others, e.g. the guide's, are kept).
+OWN_WARNINGS = ("self-intersection:", "growth stopped:")
+
+
+def intersection_warning(P) -> str:
+    """The panel's self-intersection warning for a web P (m, n, 3), or ""."""
+    try:
+        pairs = MC.self_intersections(P)
+        flipped = MC.flipped_faces(P)
+    except Exception:  # noqa: BLE001 - a check must never lose the web
+        return ""
+    if len(pairs) == 0 and len(flipped) == 0:
+        return ""
+    return (f"self-intersection: {len(pairs)} pairs of faces cross and {len(flipped)} faces "
+            "are flipped (Select Offending Faces shows them)")
+
+
+def set_own_warnings(pg, notes):
+    """Replace this module's warnings in ``pg.warning``, keep the others."""
+    parts = [p for p in pg.warning.split("; ") if p and not p.startswith(OWN_WARNINGS)]
+    parts += [n for n in notes if n]
+    new = "; ".join(parts)
+    if pg.warning != new:
+        pg.warning = new
 
 
 def summary(obj) -> str:

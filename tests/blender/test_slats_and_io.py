@@ -160,3 +160,26 @@ def test_design_file_round_trip_and_cli_keys(tmp_path):
     bad.write_text('{"kind": "GGG", "colour": 3}')
     with pytest.raises(RuntimeError, match="unknown design key"):
         bpy.ops.gridshell.load_design(filepath=str(bad))
+
+
+def test_a_self_intersecting_web_is_warned_about(tmp_path):
+    """Issue 3: the panel warns about a self-intersecting web (and the
+    warning goes once the web is clean again)."""
+    S = solver()
+    P = S.design.run({"kind": "GGG", "curve": np.array(ARC), "cols": 12, "rows": 6,
+                      "iterations": 5})[0].P
+    folded = P.copy()
+    # push an inner vertex through the web far enough that its faces cross others
+    nrm = np.cross(P[3, 6] - P[3, 4], P[4, 5] - P[2, 5])
+    folded[3, 5] = P[3, 5] - 3.0 * np.linalg.norm(P[3, 6] - P[3, 5]) * nrm / np.linalg.norm(nrm)
+    folded[2:5, 4:7] = folded[2:5, 4:7][::-1, ::-1]
+    assert len(S.meshcheck.self_intersections(folded)) + len(S.meshcheck.flipped_faces(folded)) > 0
+    src = tmp_path / "folded.obj"
+    S.objio.write_web_obj(str(src), folded, "GGG")
+    assert bpy.ops.gridshell.import_web(filepath=str(src)) == {"FINISHED"}
+    web = bpy.context.active_object
+    assert "self-intersection:" in web.gridshell.warning
+    clean = tmp_path / "clean.obj"
+    S.objio.write_web_obj(str(clean), P, "GGG")
+    assert bpy.ops.gridshell.import_web(filepath=str(clean)) == {"FINISHED"}
+    assert "self-intersection:" not in bpy.context.active_object.gridshell.warning
