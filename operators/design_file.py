@@ -1,6 +1,6 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Save and load the settings as the command line's JSON design file, and
-presets: the same files, kept in the extension's user folder."""
+Blender presets of the same settings."""
 from __future__ import annotations
 
 import json
@@ -8,6 +8,7 @@ import os
 
 import bpy
 from bpy.props import StringProperty
+from bl_operators.presets import AddPresetBase
 from bpy_extras.io_utils import ExportHelper, ImportHelper
 
 from ..solver import design as DS
@@ -15,19 +16,12 @@ from ..solver.errors import InputError
 from .build_web import design_from_settings
 from .runner import error_line
 
-#: The extension's package (``bl_ext.<repo>.gridshell_webs``).
-ROOT_PACKAGE = __package__.rsplit(".", 1)[0]
-
 #: design key -> scene.gridshell property
 SETTING_OF_KEY = {"kind": "kind", "cols": "cols", "rows": "rows", "iterations": "iterations",
                   "tolerance": "tolerance", "lambda-fair": "lambda_fair",
                   "lambda-appro": "lambda_appro", "lambda-guide": "lambda_guide",
                   "flip-side": "flip_side", "width-start": "width_start", "width-end": "width_end",
                   "tilt-start": "tilt_start", "tilt-end": "tilt_end"}
-
-
-def presets_dir(create=True) -> str:
-    return bpy.utils.extension_path_user(ROOT_PACKAGE, path="presets", create=create)
 
 
 def save_design(gs, path) -> dict:
@@ -125,40 +119,29 @@ class GRIDSHELL_OT_load_design(bpy.types.Operator, ImportHelper):
         return {"FINISHED"}
 
 
-class GRIDSHELL_OT_preset_add(bpy.types.Operator):
-    """Save the settings as a named preset (a design file in the extension's user folder)"""
-
-    bl_idname = "gridshell.preset_add"
-    bl_label = "Add Preset"
-    bl_options = {"REGISTER"}
-
-    name: StringProperty(name="Name", default="", description="Preset name")
-
-    def invoke(self, context, event):
-        return context.window_manager.invoke_props_dialog(self)
-
-    def execute(self, context):
-        name = bpy.path.clean_name(self.name.strip())
-        if not name.strip("_"):
-            self.report({"ERROR"}, "give the preset a name")
-            return {"CANCELLED"}
-        path = os.path.join(presets_dir(), name + ".json")
-        save_design(context.scene.gridshell, path)
-        self.report({"INFO"}, f"saved preset '{name}' to {path}")
-        return {"FINISHED"}
+#: scene.gridshell settings a preset stores (the design file's settings).
+PRESET_VALUES = [f"gs.{p}" for p in SETTING_OF_KEY.values()] + ["gs.faces"]
 
 
 class GRIDSHELL_MT_presets(bpy.types.Menu):
+    """Blender's preset menu for the Gridshell settings (presets are
+    ``scripts/presets/gridshell_webs/*.py`` in the user folder, applied by
+    ``script.execute_preset``, added and removed with ``gridshell.preset_add``)."""
+
     bl_idname = "GRIDSHELL_MT_presets"
     bl_label = "Gridshell Presets"
+    preset_subdir = "gridshell_webs"
+    preset_operator = "script.execute_preset"
+    preset_add_operator = "gridshell.preset_add"
+    draw = bpy.types.Menu.draw_preset
 
-    def draw(self, context):
-        layout = self.layout
-        folder = presets_dir(create=False)
-        files = sorted(f for f in os.listdir(folder) if f.endswith(".json")) \
-            if folder and os.path.isdir(folder) else []
-        if not files:
-            layout.label(text="No presets yet (+ saves one)")
-        for f in files:
-            op = layout.operator("gridshell.load_design", text=os.path.splitext(f)[0])
-            op.filepath = os.path.join(folder, f)
+
+class GRIDSHELL_OT_preset_add(AddPresetBase, bpy.types.Operator):
+    """Add the current Gridshell settings as a preset, or remove one"""
+
+    bl_idname = "gridshell.preset_add"
+    bl_label = "Add Gridshell Preset"
+    preset_menu = "GRIDSHELL_MT_presets"
+    preset_subdir = "gridshell_webs"
+    preset_defines = ["gs = bpy.context.scene.gridshell"]
+    preset_values = PRESET_VALUES

@@ -71,8 +71,9 @@ class GRIDSHELL_PT_main(bpy.types.Panel):
         row.scale_y = 1.4
         row.operator("gridshell.build_web", icon="MOD_LATTICE")
         row = layout.row(align=True)
-        row.menu("GRIDSHELL_MT_presets", text="Presets")
+        row.menu("GRIDSHELL_MT_presets", text=bpy.types.GRIDSHELL_MT_presets.bl_label)
         row.operator("gridshell.preset_add", text="", icon="ADD")
+        row.operator("gridshell.preset_add", text="", icon="REMOVE").remove_active = True
         row = layout.row(align=True)
         row.operator("gridshell.load_design", text="Load Design", icon="FILEBROWSER")
         row.operator("gridshell.save_design", text="Save Design", icon="FILE_TICK")

@@ -4,6 +4,7 @@ from __future__ import annotations
 import types
 
 import bpy
+import pytest
 
 from gs_helpers import S_CURVE, RecordingLayout, build, configure, make_curve
 
@@ -70,9 +71,18 @@ def test_edited_topology_is_flagged_in_the_panel():
     assert "topology edited" in " ".join(draw("GRIDSHELL_PT_web").texts())
 
 
-def test_presets_menu_lists_saved_presets():
-    configure(kind="AAG", rows=9)
+def test_blender_presets_save_and_restore_the_settings():
+    """Blender's preset machinery: AddPresetBase writes a preset of the
+    settings, script.execute_preset applies it, remove_name deletes it."""
+    import os
+    configure(kind="AAG", rows=9, cols=17, lambda_fair=3e-4, faces="QUADS")
     assert bpy.ops.gridshell.preset_add(name="Tall AAG") == {"FINISHED"}
-    layout = RecordingLayout()
-    bpy.types.GRIDSHELL_MT_presets.draw(types.SimpleNamespace(layout=layout), bpy.context)
-    assert ("operator", "gridshell.load_design", "Tall_AAG") in layout.calls
+    path = bpy.utils.preset_find("Tall AAG", "gridshell_webs", display_name=True)
+    assert path and os.path.exists(path)
+    configure(kind="GGG", rows=5, cols=12, lambda_fair=1e-4, faces="TRIS")
+    assert bpy.ops.script.execute_preset(filepath=path, menu_idname="GRIDSHELL_MT_presets") == {"FINISHED"}
+    gs = bpy.context.scene.gridshell
+    assert (gs.kind, gs.rows, gs.cols, gs.faces) == ("AAG", 9, 17, "QUADS")
+    assert gs.lambda_fair == pytest.approx(3e-4)
+    assert bpy.ops.gridshell.preset_add(name="Tall AAG", remove_name=True) == {"FINISHED"}
+    assert not os.path.exists(path)
