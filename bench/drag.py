@@ -33,7 +33,7 @@ sys.path.insert(0, ROOT)
 import numpy as np  # noqa: E402
 
 from solver import drag as DR  # noqa: E402
-from solver import objio, web as W  # noqa: E402
+from solver import objio  # noqa: E402
 from solver.session import Settings, WebSession  # noqa: E402
 
 DATA = os.environ.get("GRIDSHELL_REFERENCE_DATA", os.path.join(ROOT, "..", "shared", "data"))

@@ -35,7 +35,6 @@ import numpy as np
 
 from . import energy as EN
 from . import optimize as OPT
-from . import web as W
 from .errors import InputError
 
 #: Solver iterations per mouse move.

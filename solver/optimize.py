@@ -255,7 +255,6 @@ class Solver:
         H = self.H_lin
         pairs = (np.concatenate([a, H.row]), np.concatenate([b, H.col]))
         self.sys = linsys.make_system(pb.m, pb.n, pairs, backend)
-        size = self.sys.size
         # scatter index of the local 21x21 Schur blocks of every interior vertex
         Sa = np.repeat(S[:, :, None], 7, axis=2)  # (K, 7, 7): row vertex
         Sb = np.repeat(S[:, None, :], 7, axis=1)  # column vertex

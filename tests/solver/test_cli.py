@@ -17,7 +17,7 @@ import pytest
 from solver import objio
 
 ROOT = Path(__file__).resolve().parents[2]
-DATA = Path(os.environ.get("GRIDSHELL_REFERENCE_DATA", ROOT.parent / "shared" / "data"))
+from tests.refdata import ref as _ref  # noqa: E402
 
 JSON_KEYS = {"kind", "rows", "cols", "vertices", "E_c", "E_fair_per_vertex", "bbd", "angle_deg",
              "diagonal", "reversed", "converged", "iterations", "seconds", "weights", "history"}
@@ -26,10 +26,7 @@ EVAL_KEYS = {"kind", "rows", "cols", "vertices", "E_c", "E_fair_per_vertex", "bb
 
 
 def ref(name):
-    p = DATA / name
-    if not p.is_file():
-        pytest.skip(f"reference data {p} not found (set GRIDSHELL_REFERENCE_DATA)")
-    return str(p)
+    return str(_ref(name))
 
 
 def solver(*args, timeout=120):

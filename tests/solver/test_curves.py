@@ -1,5 +1,4 @@
 """solver.curves: resampling, frames, curve checks, inflection detection."""
-import os
 from pathlib import Path
 
 import numpy as np
@@ -9,14 +8,11 @@ from solver import curves, objio
 from solver.errors import InputError
 
 ROOT = Path(__file__).resolve().parents[2]
-DATA = Path(os.environ.get("GRIDSHELL_REFERENCE_DATA", ROOT.parent / "shared" / "data"))
+from tests.refdata import ref  # noqa: E402
 
 
 def ref_curve(name):
-    p = DATA / name
-    if not p.is_file():
-        pytest.skip(f"reference data {p} not found (set GRIDSHELL_REFERENCE_DATA)")
-    return objio.read_curve_obj(p)
+    return objio.read_curve_obj(ref(name))
 
 
 def rotation(seed):

@@ -6,7 +6,6 @@ accuracy targets, the report agrees with evaluate, the guide reverses V_0,
 --rows semantics, design validation, two-curve input, the full design in
 the report, and unit independence.
 """
-import os
 from pathlib import Path
 
 import numpy as np
@@ -19,16 +18,13 @@ from solver import web as W
 from solver.errors import InputError
 
 ROOT = Path(__file__).resolve().parents[2]
-DATA = Path(os.environ.get("GRIDSHELL_REFERENCE_DATA", ROOT.parent / "shared" / "data"))
+from tests.refdata import ref as _ref  # noqa: E402
 
 ROWS = 10
 
 
 def ref(name):
-    p = DATA / name
-    if not p.is_file():
-        pytest.skip(f"reference data {p} not found (set GRIDSHELL_REFERENCE_DATA)")
-    return str(p)
+    return str(_ref(name))
 
 
 def curve5():

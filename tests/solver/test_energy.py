@@ -7,7 +7,6 @@ discretization rate on the smooth closed-form webs, the diagonal test, the
 reference files' fairness figures (reference-spec §6), angle errors on a
 hand-built vertex, and unit independence.
 """
-import os
 from pathlib import Path
 
 import numpy as np
@@ -19,16 +18,10 @@ from solver import web as W
 from tests import analytic as an
 
 ROOT = Path(__file__).resolve().parents[2]
-DATA = Path(os.environ.get("GRIDSHELL_REFERENCE_DATA", ROOT.parent / "shared" / "data"))
+from tests.refdata import ref  # noqa: E402
 
 KINDS = ("GGG", "AGG", "AAG")
 
-
-def ref(name):
-    p = DATA / name
-    if not p.is_file():
-        pytest.skip(f"reference data {p} not found (set GRIDSHELL_REFERENCE_DATA)")
-    return p
 
 
 def ref_web(name):

@@ -1,5 +1,4 @@
 """solver.objio: web and curve OBJ files (formats of issue 2, "Command line")."""
-import os
 from pathlib import Path
 
 import numpy as np
@@ -10,14 +9,8 @@ from solver.errors import InputError
 from solver.web import quad_faces
 
 ROOT = Path(__file__).resolve().parents[2]
-DATA = Path(os.environ.get("GRIDSHELL_REFERENCE_DATA", ROOT.parent / "shared" / "data"))
+from tests.refdata import ref  # noqa: E402
 
-
-def ref(name):
-    p = DATA / name
-    if not p.is_file():
-        pytest.skip(f"reference data {p} not found (set GRIDSHELL_REFERENCE_DATA)")
-    return p
 
 
 def tricky_web(m=5, n=7, seed=0):

@@ -6,7 +6,6 @@ monotone LM, exact webs staying put, perturbed exact webs recovering, polish
 of the paper's webs, unit independence of the whole optimizer, stopping
 rules, resuming, and breakdown safety.
 """
-import os
 from pathlib import Path
 
 import numpy as np
@@ -19,14 +18,8 @@ from solver import web as W
 from tests import analytic as an
 
 ROOT = Path(__file__).resolve().parents[2]
-DATA = Path(os.environ.get("GRIDSHELL_REFERENCE_DATA", ROOT.parent / "shared" / "data"))
+from tests.refdata import ref  # noqa: E402
 
-
-def ref(name):
-    p = DATA / name
-    if not p.is_file():
-        pytest.skip(f"reference data {p} not found (set GRIDSHELL_REFERENCE_DATA)")
-    return p
 
 
 def problem(P, kind="GGG", weights=None, appro="row0", targets=None, guide=None):

@@ -4,7 +4,6 @@ Exact answers on the closed-form webs of tests/analytic.py: propagating from
 rows 0..k-1 must predict row k. "Interior" columns are 2..n-3 (where every
 kind has its full stencil and no end extrapolation is involved).
 """
-import os
 from pathlib import Path
 
 import numpy as np
@@ -18,14 +17,8 @@ from solver.errors import InputError
 from tests import analytic as an
 
 ROOT = Path(__file__).resolve().parents[2]
-DATA = Path(os.environ.get("GRIDSHELL_REFERENCE_DATA", ROOT.parent / "shared" / "data"))
+from tests.refdata import ref  # noqa: E402
 
-
-def ref(name):
-    p = DATA / name
-    if not p.is_file():
-        pytest.skip(f"reference data {p} not found (set GRIDSHELL_REFERENCE_DATA)")
-    return p
 
 
 def unit(v):

@@ -1,5 +1,4 @@
 """solver.strip: first strips from one curve (paper §3.1, §3.2) and from two curves."""
-import os
 from pathlib import Path
 
 import numpy as np
@@ -12,14 +11,8 @@ from solver.web import mirror, reference_length
 from tests import analytic as an
 
 ROOT = Path(__file__).resolve().parents[2]
-DATA = Path(os.environ.get("GRIDSHELL_REFERENCE_DATA", ROOT.parent / "shared" / "data"))
+from tests.refdata import ref  # noqa: E402
 
-
-def ref(name):
-    p = DATA / name
-    if not p.is_file():
-        pytest.skip(f"reference data {p} not found (set GRIDSHELL_REFERENCE_DATA)")
-    return p
 
 
 def unit(v):
