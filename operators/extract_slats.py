@@ -38,23 +38,6 @@ def family_mesh(name, slats):
     return me
 
 
-def _slat_collection(context, web):
-    """The collection "<web> Slats": ours from an earlier run (its old slat
-    objects are removed; anything else in it is left alone), or a new one."""
-    name = f"{web.name} Slats"
-    coll = bpy.data.collections.get(name)
-    if coll is not None and coll.get(MARK) == web.name:
-        for o in list(coll.objects):
-            if o.get(MARK) == web.name:
-                webmesh.remove_object(o)
-        return coll
-    coll = bpy.data.collections.new(name)
-    coll[MARK] = web.name
-    parent = web.users_collection[0] if web.users_collection else context.scene.collection
-    parent.children.link(coll)
-    return coll
-
-
 class GRIDSHELL_OT_extract_slats(bpy.types.Operator):
     """Make slats from the active web's inner polylines: tangent slats for geodesic, normal lamellas for asymptotic families"""
 
@@ -88,7 +71,7 @@ class GRIDSHELL_OT_extract_slats(bpy.types.Operator):
         except Exception as exc:  # noqa: BLE001
             self.report({"ERROR"}, error_line(exc))
             return {"CANCELLED"}
-        coll = _slat_collection(context, web)
+        coll = webmesh.owned_collection(context, web, f"{web.name} Slats", MARK)
         made = []
         for fam in W.FAMILIES:
             if not slats[fam]:

@@ -94,23 +94,6 @@ def flat_mesh(name, verts, faces, slat_of, node, stress=None, allowable=None):
     return me
 
 
-def _collection(context, web):
-    """"<web> Flat Slats": ours from an earlier run (its old flat slat objects
-    removed, anything else in it left alone), or a new one beside the web."""
-    name = f"{web.name} Flat Slats"
-    for coll in bpy.data.collections:
-        if coll.get(MARK) == web.name and coll.name.startswith(name):
-            for o in list(coll.objects):
-                if o.get(MARK) == web.name:
-                    webmesh.remove_object(o)
-            return coll
-    coll = bpy.data.collections.new(name)
-    coll[MARK] = web.name
-    parent = web.users_collection[0] if web.users_collection else context.scene.collection
-    parent.children.link(coll)
-    return coll
-
-
 def placement(web, P, gap):
     """World location of the sheet's origin: right of the web's bounding box
     (x), level with its lowest y and z."""
@@ -148,7 +131,7 @@ class GRIDSHELL_OT_show_flat_slats(FC.FabricationOverrides, bpy.types.Operator):
         except Exception as exc:  # noqa: BLE001 - one line, nothing created
             self.report({"ERROR"}, error_line(exc))
             return {"CANCELLED"}
-        coll = _collection(context, web)
+        coll = webmesh.owned_collection(context, web, f"{web.name} Flat Slats", MARK)
         loc = placement(web, P, 2.0 * max(fab.width, 5.0 * scale))
         made = []
         for f, (verts, faces, slat_of, node, stress) in arrays.items():

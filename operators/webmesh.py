@@ -155,3 +155,21 @@ def remove_object(obj) -> None:
     bpy.data.objects.remove(obj)
     if me is not None and me.users == 0:
         bpy.data.meshes.remove(me)
+
+
+def owned_collection(context, web, name, mark):
+    """The collection ``name`` that holds objects we made from ``web``: ours
+    from an earlier run (marked ``mark`` = web name; its old objects of ours
+    are removed, anything else in it is left alone; Blender may have renamed
+    it "<name>.001"), or a new one beside the web."""
+    for coll in bpy.data.collections:
+        if coll.get(mark) == web.name and coll.name.startswith(name):
+            for o in list(coll.objects):
+                if o.get(mark) == web.name:
+                    remove_object(o)
+            return coll
+    coll = bpy.data.collections.new(name)
+    coll[mark] = web.name
+    parent = web.users_collection[0] if web.users_collection else context.scene.collection
+    parent.children.link(coll)
+    return coll
