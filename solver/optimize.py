@@ -358,19 +358,21 @@ class Solver:
     def _assemble(self, mu_p, mu_a):
         """Schur-reduced normal equations at the current state.
 
-        Returns (data, rhs, Z, None, g_full_p, ga): storage data of
+        Returns (data, rhs, Z, Jp, g_full_p, ga): storage data of
         S = H_pp - H_pa H_aa^-1 H_ap, its right-hand side, and the per-vertex
-        back-substitution factors Z = H_aa^-1 [H_ap | g_a] (K, A, 22):
-        da = -(Z_g + Z_p dp_loc).
+        back-substitution factors (see :meth:`_local_blocks`):
+        da = -(Z_g + Z_J (Jp dp_loc)).
         """
         K, A = self.lay.K, self.aux.shape[1]
         M = np.empty((K, 21, 21))
         rhs_loc = np.empty((K, 21))
         gp = np.empty((K, 21))
         ga = np.empty((K, A))
-        Z = np.empty((K, A, 22))
+        Pn = len(self._pos_rows) if self.energy == "osculating" else 3  # E_angle: 3 residuals
+        Z = np.empty((K, A, Pn + 1))
+        Jpos = np.empty((K, Pn, 21))
         for sl, sub in self._chunks:
-            self._local_blocks(sub, sl, mu_a, M[sl], rhs_loc[sl], gp[sl], ga[sl], Z[sl])
+            self._local_blocks(sub, sl, mu_a, M[sl], rhs_loc[sl], gp[sl], ga[sl], Z[sl], Jpos[sl])
         size = self.sys.size
         data = np.bincount(self.idx_local.ravel(), weights=M.reshape(K, -1).ravel(),
                            minlength=size + 1)
@@ -392,41 +394,49 @@ class Solver:
             dofs = (3 * self.guide_ids[:, None] + np.arange(3)).ravel()
             np.add.at(rhs, dofs, -gg.ravel())
             np.add.at(g_full_p, dofs, gg.ravel())
-        return data, rhs, Z, None, g_full_p, ga
+        return data, rhs, Z, Jpos, g_full_p, ga
 
-    def _local_blocks(self, lay, sl, mu_a, M, rhs_loc, gp, ga, Z):
+    def _local_blocks(self, lay, sl, mu_a, M, rhs_loc, gp, ga, Z, Jpos):
         """Per-vertex Schur blocks of the interior vertices ``sl`` (layout
-        ``lay``), written into the given output slices: M = H_pp - H_pa Z_p,
-        the reduced right-hand side, the gradients, and
-        Z = H_aa^-1 [H_ap | g_a] for the back substitution."""
+        ``lay``), written into the given output slices.
+
+        With Jp the Jacobian of the position-dependent residuals (P of them)
+        and Ja_p its auxiliary part, H_pa = Jp^T Ja_p, so the Schur complement
+        is M = Jp^T (I - Ja_p H_aa^-1 Ja_p^T) Jp: a P x P weight between two
+        thin products instead of 21 x A x 21 (P = 8 of 15 residuals for GGG).
+        Stored for the back substitution: Z = H_aa^-1 [Ja_p^T | g_a]
+        (K, A, P+1) and Jp (K, P, 21)."""
         r, Jp, Ja = self._residuals(self.X, self.aux[sl], lay)
         K, R, A = Ja.shape
-        # only some residuals depend on positions: half the work in H_pp, H_pa
         pos = self._pos_rows if A else slice(None)
         Jp = Jp.reshape(K, R, 21)[:, pos]
         rp = r[:, pos]
+        Jpos[:] = Jp
         JpT = np.ascontiguousarray(Jp.transpose(0, 2, 1))  # contiguous: batched matmul is 10x faster
-        Hpp = JpT @ Jp  # (K, 21, 21)
         gp[:] = (JpT @ rp[:, :, None])[:, :, 0]
         if A == 0:  # no auxiliaries (E_angle): nothing to eliminate
-            M[:] = Hpp
+            M[:] = JpT @ Jp
             rhs_loc[:] = -gp
             return
-        Hpa = JpT @ Ja[:, pos]  # (K, 21, A)
         JaT = np.ascontiguousarray(Ja.transpose(0, 2, 1))
         Haa = JaT @ Ja + mu_a * np.eye(A)
         ga[:] = (JaT @ r[:, :, None])[:, :, 0]
+        Jap = np.ascontiguousarray(Ja[:, pos])  # (K, P, A)
+        Pn = Jap.shape[1]
         # the auxiliary block is an arrowhead of 3x3 blocks: closed-form solve
-        Z[:] = EN.arrow_solve(Haa, np.concatenate([Hpa.transpose(0, 2, 1), ga[:, :, None]], axis=2))
-        M[:] = Hpp - Hpa @ Z[:, :, :21]
-        rhs_loc[:] = -gp + np.einsum("kia,ka->ki", Hpa, Z[:, :, 21])
+        Z[:] = EN.arrow_solve(Haa, np.concatenate([JaT[:, :, pos], ga[:, :, None]], axis=2))
+        W = np.eye(Pn) - Jap @ Z[:, :, :Pn]  # (K, P, P)
+        M[:] = JpT @ (W @ Jp)
+        t = rp - (Jap @ Z[:, :, Pn:])[:, :, 0]
+        rhs_loc[:] = -(JpT @ t[:, :, None])[:, :, 0]
 
     def _solve_step(self, mu_p, mu_a):
         t0 = time.perf_counter()
-        data, rhs, Z, _, gp, ga = self._assemble(mu_p, mu_a)
+        data, rhs, Z, Jp, gp, ga = self._assemble(mu_p, mu_a)
         t1 = time.perf_counter()
         dp = self.sys.solve(data, rhs)
-        da = -Z[:, :, 21] - np.einsum("kaj,kj->ka", Z[:, :, :21], dp[self.dof_local])
+        jdp = np.einsum("kpj,kj->kp", Jp, dp[self.dof_local])
+        da = -Z[:, :, -1] - np.einsum("kap,kp->ka", Z[:, :, :-1], jdp)
         t2 = time.perf_counter()
         self.timing["assembly"] += t1 - t0
         self.timing["solve"] += t2 - t1

@@ -413,3 +413,22 @@ def test_breakdown_safety_vertex_on_its_neighbour(rule):
     s = OPT.Solver(problem(P), P, rule=rule)
     res = s.run(iterations=5, tolerance=0)
     check_no_nan(res)
+
+
+def test_angle_energy_baseline_lowers_E_angle_and_keeps_exact_webs():
+    """Sauer's E_angle (Eq. 23): no auxiliaries; exact on the cylinder web,
+    and a perturbed web is driven back towards equal opposite angles."""
+    P = an.cylinder_ggg(7, 8, h=0.1)
+    m, n, _ = P.shape
+    lay = EN.layout("GGG", m, n)
+    assert np.abs(EN.angle_residuals(P.reshape(-1, 3), lay, False)).max() < 1e-12
+    rng = np.random.default_rng(3)
+    Q = P + 1e-3 * rng.normal(size=P.shape)
+    pb = OPT.Problem("GGG", m, n, W.reference_length(Q[0]), weights=OPT.Weights(fair=0.0),
+                     appro_ids=np.arange(n), appro_pos=Q[0].copy())
+    s = OPT.Solver(pb, Q, rule="lm", energy="angle")
+    e0 = s._E["E_c"]
+    res = s.run(10, tolerance=0)
+    assert np.isfinite(res.web).all()
+    assert res.E_c < 1e-3 * e0
+    assert s.aux.shape == (lay.K, 0)
