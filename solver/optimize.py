@@ -533,48 +533,66 @@ class Solver:
         return self._record(E0, self.mu, 0.0, False)
 
     # ----------------------------------------------------------------- run
+    def iterate(self, iterations: int = 20, tolerance: float = 1e-5, rtol: float = 1e-10,
+                min_iterations: int = 0):
+        """Generator: up to ``iterations`` steps, yielding each history record,
+        stopping early on E_c <= tolerance (if > 0), a relative change of the
+        total energy below ``rtol`` (if > 0, after ``min_iterations``), an LM
+        step that finds no decrease, or a breakdown. ``self.status`` and
+        ``self.message`` say why it stopped. However it ends (also when the
+        caller stops iterating), a GN run leaves the best state seen as the
+        current state (GN iterates may rise), and a breakdown restores it."""
+        self.status, self.message = "max_iterations", f"stopped after {iterations} iterations"
+        try:
+            if tolerance > 0 and self._E["E_c"] <= tolerance:
+                self.status = "tolerance"
+                self.message = f"E_c {self._E['E_c']:.3g} <= tolerance {tolerance:g}"
+                return
+            prev = self._E["total"]
+            for k in range(iterations):
+                try:
+                    rec = self.step()
+                except _Breakdown as exc:
+                    self.status, self.message = "breakdown", str(exc)
+                    self._restore_best()
+                    return
+                yield rec
+                if tolerance > 0 and rec["E_c"] <= tolerance:
+                    self.status = "tolerance"
+                    self.message = f"E_c {rec['E_c']:.3g} <= tolerance {tolerance:g}"
+                    return
+                if self.rule == "lm" and not rec["accepted"]:
+                    self.status, self.message = "no_progress", "no step lowers the energy any more"
+                    return
+                if (rtol > 0 and k + 1 >= min_iterations
+                        and abs(prev - rec["E_total"]) <= rtol * max(abs(prev), 1e-300)):
+                    self.status, self.message = "rtol", "relative energy change below rtol"
+                    return
+                prev = rec["E_total"]
+        finally:
+            if self.rule == "gn":
+                self._restore_best()
+
+    def _restore_best(self):
+        self.X, self.aux = self.best[1].copy(), self.best[2].copy()
+        self._E = self._energy(self.X, self.aux)
+
     def run(self, iterations: int = 20, tolerance: float = 1e-5, rtol: float = 1e-10,
             callback=None) -> SolveResult:
-        """Iterate until E_c <= tolerance, the relative change of the total
-        energy falls below rtol, ``iterations`` steps, or ``callback(record)``
+        """Iterate (see :meth:`iterate`) until it stops or ``callback(record)``
         returns True. Never returns NaN: on breakdown it keeps the best state."""
         t0 = time.perf_counter()
-        status, msg = "max_iterations", f"stopped after {iterations} iterations"
         start = self.nit
-        if self._E["E_c"] <= tolerance and tolerance > 0:
-            status, msg = "tolerance", f"E_c {self._E['E_c']:.3g} <= tolerance {tolerance:g}"
-            iterations = 0
-        prev = self._E["total"]
-        for _ in range(iterations):
-            try:
-                rec = self.step()
-            except _Breakdown as exc:
-                self.X, self.aux = self.best[1].copy(), self.best[2].copy()
-                self._E = self._energy(self.X, self.aux)
-                status, msg = "breakdown", str(exc)
-                break
+        steps = self.iterate(iterations, tolerance, rtol)
+        for rec in steps:
             if callback is not None and callback(rec):
-                status, msg = "callback", "stopped by the caller"
+                steps.close()
+                self.status, self.message = "callback", "stopped by the caller"
                 break
-            if tolerance > 0 and rec["E_c"] <= tolerance:
-                status, msg = "tolerance", f"E_c {rec['E_c']:.3g} <= tolerance {tolerance:g}"
-                break
-            if self.rule == "lm" and not rec["accepted"]:
-                status, msg = "no_progress", "no step lowers the energy any more"
-                break
-            if rtol > 0 and abs(prev - rec["E_total"]) <= rtol * max(abs(prev), 1e-300):
-                status, msg = "rtol", "relative energy change below rtol"
-                break
-            prev = rec["E_total"]
-        if self.rule == "gn":
-            # GN iterates may rise; callers get the best state seen
-            self.X, self.aux = self.best[1].copy(), self.best[2].copy()
-            self._E = self._energy(self.X, self.aux)
-        self.message = msg
         Ec = self._E["E_c"]
         return SolveResult(self.web, self.aux.copy(), Ec,
                            bool(tolerance > 0 and Ec <= tolerance) or (tolerance == 0 and Ec == 0),
-                           status, msg, self.nit - start, self.history[start:],
+                           self.status, self.message, self.nit - start, self.history[start:],
                            time.perf_counter() - t0)
 
 

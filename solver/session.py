@@ -148,38 +148,17 @@ class WebSession:
         solver = OPT.Solver(self.problem(weights), self.P,
                             self._aux_for_size() if energy == "osculating" else None,
                             rule=rule, energy=energy)
-        prev = solver._E["total"]
-        it0 = self.iterations
         try:
-            if tol > 0 and solver._E["E_c"] <= tol:
-                self.status = "tolerance"
-                return
-            for _ in range(iterations):
-                try:
-                    rec = solver.step()
-                except OPT._Breakdown as exc:
-                    self.status = f"breakdown: {exc}"
-                    break
+            for rec in solver.iterate(iterations, tol, rtol, min_iterations):
                 self.iterations += 1
                 rec = dict(rec, rows=m)
                 self.history.append(rec)
                 self._take(solver)
                 self.seconds["optimization"] += time.perf_counter() - t0
-                t0 = time.perf_counter()
                 yield rec
-                if tol > 0 and rec["E_c"] <= tol:
-                    self.status = "tolerance"
-                    break
-                if rule == "lm" and not rec["accepted"]:
-                    self.status = "no_progress"
-                    break
-                if (rtol > 0 and self.iterations - it0 >= min_iterations
-                        and abs(prev - rec["E_total"]) <= rtol * max(abs(prev), 1e-300)):
-                    self.status = "rtol"
-                    break
-                prev = rec["E_total"]
-            else:
-                self.status = "max_iterations"
+                t0 = time.perf_counter()
+            self.status = solver.status if solver.status != "breakdown" else \
+                f"breakdown: {solver.message}"
         finally:
             self._take(solver, best=True)
             self.seconds["optimization"] += time.perf_counter() - t0
