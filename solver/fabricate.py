@@ -401,7 +401,17 @@ def fabricate(P, kind, every=1, trim=None, width=None, thickness=None, material=
     unit_scale : metres per scene unit (only for the cut files).
     normals : web normals (see :func:`solver.slats.inner_normals`).
     shift : None or the family "V", "U" or "W" shifted by half a node spacing.
-    check : run the flipped-face and self-intersection checks.
+    check : run the mesh checks: flipped faces and self-intersections of the
+        web (:func:`solver.meshcheck.check_web`, quad indices) and collisions
+        between slats (:func:`solver.meshcheck.slat_collisions` on the flat
+        ribbons of this width: pairs [id_a, id_b] whose ribbons cross away
+        from their shared nodes; no distance tolerance, since an isotropic
+        one of the thickness would flag slats lying side by side closer than
+        the thickness across their width, which the solids do not make touch).
+        They go to ``checks`` only: ``failures`` in the report
+        stays the list of slats over the allowable stress (the ``pass`` column
+        of slats.csv); a collision is a fault of the web or of the width, not
+        of one slat's material, and is shown next to the web's own checks.
 
     Raises InputError (one line) for bad parameters, before any output.
     """
@@ -513,7 +523,11 @@ def fabricate(P, kind, every=1, trim=None, width=None, thickness=None, material=
     if shift is not None:
         _shift_stations(P, flat, nodes, shift, k)
 
-    checks = meshcheck.check_web(P) if check else {"flipped_faces": [], "self_intersections": []}
+    if check:
+        checks = meshcheck.check_web(P)
+        checks["slat_collisions"] = [[c.a, c.b] for c in meshcheck.slat_collisions(ex, tol=0.0)]
+    else:
+        checks = {"flipped_faces": [], "self_intersections": [], "slat_collisions": []}
     return Fabrication(kind, m, n, k, trim, float(width), float(thickness), mat, float(unit_scale),
                        shift, float(spacing), flat, nodes, checks)
 

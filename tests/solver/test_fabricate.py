@@ -355,7 +355,7 @@ def test_cli_writes_the_five_files(tmp_path):
     assert rep["worst_deviation"]["deviation"] == pytest.approx(max(float(x["deviation"]) for x in rows), rel=1e-7)
     assert rep["worst_stress"]["stress_MPa"] == pytest.approx(max(float(x["stress"]) for x in rows), rel=1e-7)
     assert rep["failures"] == [x["slat"] for x in rows if x["pass"] == "false"]
-    assert rep["checks"] == {"flipped_faces": [], "self_intersections": []}
+    assert rep["checks"] == {"flipped_faces": [], "self_intersections": [], "slat_collisions": []}
     for s in rep["slats"]:
         assert len(per_slat.get(s["slat"], [])) == s["nodes"]
 
