@@ -453,7 +453,9 @@ class Solver:
     def step(self) -> dict:
         """One iteration of the chosen rule; returns its history record."""
         self.nit += 1
-        with blas_threads():
+        # degenerate vertices can overflow inside a step; every step checks
+        # its result for non-finite values and breaks down cleanly instead
+        with blas_threads(), np.errstate(over="ignore", invalid="ignore", divide="ignore"):
             if self.rule == "gn":
                 return self._step_gn()
             return self._step_lm()
