@@ -276,14 +276,22 @@ def _minimize_aux(X, lay, aux, iterations, tol):
 
 
 def inv3(M: np.ndarray) -> np.ndarray:
-    """Inverses of a batch of 3x3 matrices (K, 3, 3) in closed form: the
-    columns of M^-1 are the cross products of M's rows over det M."""
-    r0, r1, r2 = M[:, 0], M[:, 1], M[:, 2]
-    c0, c1, c2 = np.cross(r1, r2), np.cross(r2, r0), np.cross(r0, r1)
-    det = np.einsum("kj,kj->k", r0, c0)
-    if not np.all(np.abs(det) > 0) or not np.all(np.isfinite(det)):
+    """Inverses of a batch of 3x3 matrices (K, 3, 3) by the adjugate over the
+    determinant, element by element (views of strided blocks are fine).
+    Raises LinAlgError if a matrix is singular or not finite."""
+    a, b, c = M[:, 0, 0], M[:, 0, 1], M[:, 0, 2]
+    d, e, f = M[:, 1, 0], M[:, 1, 1], M[:, 1, 2]
+    g, h, i = M[:, 2, 0], M[:, 2, 1], M[:, 2, 2]
+    A, B, C = e * i - f * h, f * g - d * i, d * h - e * g
+    det = a * A + b * B + c * C
+    if not np.all(np.isfinite(det) & (det != 0)):
         raise np.linalg.LinAlgError("singular 3x3 auxiliary block")
-    return np.stack([c0, c1, c2], axis=2) / det[:, None, None]
+    out = np.empty(M.shape)
+    out[:, 0, 0], out[:, 0, 1], out[:, 0, 2] = A, c * h - b * i, b * f - c * e
+    out[:, 1, 0], out[:, 1, 1], out[:, 1, 2] = B, a * i - c * g, c * d - a * f
+    out[:, 2, 0], out[:, 2, 1], out[:, 2, 2] = C, b * g - a * h, a * e - b * d
+    out /= det[:, None, None]
+    return out
 
 
 def arrow_solve(H: np.ndarray, Y: np.ndarray) -> np.ndarray:
@@ -306,7 +314,7 @@ def arrow_solve(H: np.ndarray, Y: np.ndarray) -> np.ndarray:
     Dinv = []
     for g in range(1, G + 1):
         o = 3 * g
-        Di = inv3(np.ascontiguousarray(H[:, o:o + 3, o:o + 3]))
+        Di = inv3(H[:, o:o + 3, o:o + 3])
         CD = blk[g] @ Di  # C_F D_F^-1
         Sn -= CD @ np.ascontiguousarray(blk[g].transpose(0, 2, 1))
         Yn -= CD @ Yb[g]

@@ -463,3 +463,25 @@ def test_scale_invariance(name, make, kind):
     assert b.bbd == pytest.approx(7.3 * a.bbd, rel=1e-12)
     for f in W.FAMILIES:
         assert b.angle_deg[f]["max"] == pytest.approx(a.angle_deg[f]["max"], rel=1e-6, abs=1e-9)
+
+
+def test_inv3_and_arrow_solve_against_numpy():
+    """The closed-form 3x3 inverses and the arrowhead solve used to eliminate
+    the auxiliaries agree with LAPACK; singular blocks raise."""
+    rng = np.random.default_rng(7)
+    M = rng.normal(size=(50, 3, 3))
+    np.testing.assert_allclose(EN.inv3(M), np.linalg.inv(M), rtol=1e-9, atol=1e-9)
+    with pytest.raises(np.linalg.LinAlgError):
+        EN.inv3(np.zeros((2, 3, 3)))
+    for G in (1, 2, 3):  # AAG, AGG, GGG auxiliary layouts
+        A = 3 + 3 * G
+        J = rng.normal(size=(40, A + 4, A))
+        H = J.transpose(0, 2, 1) @ J
+        mask = np.ones((A, A), bool)  # binormal blocks do not couple to each other
+        for g in range(G):
+            for h in range(G):
+                if g != h:
+                    mask[3 + 3 * g:6 + 3 * g, 3 + 3 * h:6 + 3 * h] = False
+        H = H * mask + np.eye(A)
+        Y = rng.normal(size=(40, A, 5))
+        np.testing.assert_allclose(EN.arrow_solve(H, Y), np.linalg.solve(H, Y), rtol=1e-8, atol=1e-10)
