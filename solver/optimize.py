@@ -150,8 +150,10 @@ class Solver:
         self.energy = energy
         #: LM: per-vertex auxiliary iterations after each trial step (variable
         #: projection: the auxiliaries then sit at their optimum for the new
-        #: positions, which makes the gain ratio, and so the damping, honest)
-        self.reproject = 1
+        #: positions). Off by default: in 10 LM iterations on the paper's webs
+        #: it took AAG.obj to 2.5e-5 instead of 3.1e-5 but GGG.obj to 5.2e-8
+        #: instead of 2.1e-8, and costs ~9 ms per iteration at 42 x 36.
+        self.reproject = 0
         #: Madsen-Nielsen tau: the first LM damping is tau * max diag(H). The
         #: damping settles near 1e-6 on the paper's webs whatever tau (tried
         #: 1e-6 ... 1e-10; Marquardt's diag(H) scaling and undamped
