@@ -149,18 +149,8 @@ class IsoSolver(OPT.Solver):
         N3 = 3 * self.problem.m * self.problem.n
         data = np.bincount(self.idx_local.ravel(), weights=Hq.reshape(Q, -1).ravel(),
                            minlength=self.sys.size + 1)
-        data += self.data_lin
-        data[self.idx_diag] += mu_p
         g = np.bincount(self.dof_local.ravel(), weights=gq.ravel(), minlength=N3)
-        rl = (self.A_lin @ self.X - self.Y_lin) * (self.sw_lin ** 2)[:, None]
-        g += (self.A_lin.T @ rl).ravel()
-        if self.guide_ids.size:
-            rg, Jg = self._guide_terms(self.X)
-            Hg = np.transpose(Jg, (0, 2, 1)) @ Jg
-            np.add.at(data, self.idx_guide.ravel(), Hg.ravel())
-            gg = np.einsum("rji,rj->ri", Jg, rg)
-            dofs = (3 * self.guide_ids[:, None] + np.arange(3)).ravel()
-            np.add.at(g, dofs, gg.ravel())
+        g += self._add_common_terms(data, mu_p)
         return data, -g, g, np.zeros((Q, 0))
 
     def _solve_step(self, mu_p, mu_a):

@@ -315,6 +315,15 @@ class CompactBandedSystem(_BlockStorage):
         return x
 
 
+def _nd_positions(m: int, n: int, leaf: int):
+    """Nested-dissection nodes and parents of an m x n grid, and the
+    position of every vertex in the elimination order (N,)."""
+    nodes, parent = grid_nested_dissection(m, n, leaf)
+    pos = np.empty(m * n, np.int64)
+    pos[np.concatenate(nodes)] = np.arange(m * n)
+    return nodes, parent, pos
+
+
 class MultifrontalSystem(_BlockStorage):
     """Supernodal multifrontal Cholesky with dense fronts, nested-dissection
     ordering of the grid (:func:`grid_nested_dissection`).
@@ -327,14 +336,9 @@ class MultifrontalSystem(_BlockStorage):
     """
 
     def __init__(self, m: int, n: int, pairs, leaf: int | None = None):
-        if leaf is None:
-            leaf = 48
-        nodes, parent = grid_nested_dissection(m, n, leaf)
-        N = m * n
-        order = np.concatenate(nodes)
-        pos = np.empty(N, np.int64)
-        pos[order] = np.arange(N)
+        nodes, parent, pos = _nd_positions(m, n, 48 if leaf is None else leaf)
         self._init_storage(m, n, pairs, pos)
+        N = m * n
         pat = self.pat
         nn = len(nodes)
         sizes = np.array([len(v) for v in nodes], np.int64)
@@ -601,11 +605,7 @@ class NDSuperLUSystem(_BlockStorage):
     :class:`MultifrontalSystem`. Kept for comparison."""
 
     def __init__(self, m: int, n: int, pairs, leaf: int = 48):
-        nodes, _ = grid_nested_dissection(m, n, leaf)
-        N = m * n
-        order = np.concatenate(nodes)
-        pos = np.empty(N, np.int64)
-        pos[order] = np.arange(N)
+        _, _, pos = _nd_positions(m, n, leaf)
         self._init_storage(m, n, pairs, pos)
         pat = self.pat
         k = np.arange(3)

@@ -378,25 +378,29 @@ class Solver:
         size = self.sys.size
         data = np.bincount(self.idx_local.ravel(), weights=M.reshape(K, -1).ravel(),
                            minlength=size + 1)
+        g_common = self._add_common_terms(data, mu_p)
+        N3 = 3 * self.problem.m * self.problem.n
+        rhs = np.bincount(self.dof_local.ravel(), weights=rhs_loc.ravel(), minlength=N3) - g_common
+        g_full_p = np.bincount(self.dof_local.ravel(), weights=gp.ravel(), minlength=N3) + g_common
+        return data, rhs, Z, Jpos, g_full_p, ga
+
+    def _add_common_terms(self, data, mu_p):
+        """Add the terms every energy shares to the storage ``data``: the
+        constant linear part (fairness, approximation, targets), the position
+        damping and the guide's Gauss-Newton blocks. Returns their gradient
+        (3N,): A^T W (A X - Y) plus the guide's J^T r."""
         data += self.data_lin
         data[self.idx_diag] += mu_p
-        rhs = np.bincount(self.dof_local.ravel(), weights=rhs_loc.ravel(),
-                          minlength=3 * self.problem.m * self.problem.n)
-        # linear terms: gradient A^T W (A X - Y)
         rl = (self.A_lin @ self.X - self.Y_lin) * (self.sw_lin ** 2)[:, None]
-        g_lin = (self.A_lin.T @ rl).ravel()
-        rhs -= g_lin
-        g_full_p = np.bincount(self.dof_local.ravel(), weights=gp.ravel(),
-                               minlength=rhs.size) + g_lin
+        g = (self.A_lin.T @ rl).ravel()
         if self.guide_ids.size:
             rg, Jg = self._guide_terms(self.X)
             Hg = np.transpose(Jg, (0, 2, 1)) @ Jg
             np.add.at(data, self.idx_guide.ravel(), Hg.ravel())
             gg = np.einsum("rji,rj->ri", Jg, rg)
             dofs = (3 * self.guide_ids[:, None] + np.arange(3)).ravel()
-            np.add.at(rhs, dofs, -gg.ravel())
-            np.add.at(g_full_p, dofs, gg.ravel())
-        return data, rhs, Z, Jpos, g_full_p, ga
+            np.add.at(g, dofs, gg.ravel())
+        return g
 
     def _local_blocks(self, lay, sl, mu_a, M, rhs_loc, gp, ga, Z, Jpos):
         """Per-vertex Schur blocks of the interior vertices ``sl`` (layout
