@@ -71,13 +71,7 @@ def family_arrays(items, scale, E_allow=None, thickness=None):
 
 def flat_mesh(name, verts, faces, slat_of, node, stress=None, allowable=None):
     me = bpy.data.meshes.new(name)
-    me.vertices.add(len(verts))
-    me.vertices.foreach_set("co", verts.astype(np.float32).reshape(-1))
-    me.loops.add(faces.size)
-    me.loops.foreach_set("vertex_index", faces.reshape(-1).astype(np.int32))
-    me.polygons.add(len(faces))
-    me.polygons.foreach_set("loop_start", (np.arange(len(faces)) * 4).astype(np.int32))
-    me.update(calc_edges=True)
+    webmesh.write_mesh(me, verts, faces)
     me.attributes.new("gridshell_slat", "INT", "FACE").data.foreach_set("value", slat_of.astype(np.int32))
     me.attributes.new("gridshell_node", "BOOLEAN", "POINT").data.foreach_set("value", node.astype(bool))
     if stress is not None:
