@@ -36,6 +36,7 @@ import scipy.sparse as sp
 
 from . import energy as EN
 from . import linsys
+from . import schur
 from ._blas import blas_threads
 from . import web as W
 
@@ -273,6 +274,9 @@ class Solver:
              EN.Layout(lay.kind, lay.m, lay.n, lay.geo, lay.asy, lay.S[a:a + CHUNK]))
             for a in range(0, max(lay.K, 1), CHUNK)]
         self.dof_local = (3 * S[:, :, None] + np.arange(3)).reshape(S.shape[0], -1)
+        self._plan = schur.plan(lay)
+        self._ws = schur.Workspace()  # the assembled per-vertex arrays
+        self._ws_chunk = {sl.start: schur.Workspace() for sl, _ in self._chunks}  # scratch
         if self.guide_ids.size:
             self.idx_guide = self.sys.block_index(self.guide_ids, self.guide_ids)
 
@@ -366,13 +370,18 @@ class Solver:
         da = -(Z_g + Z_J (Jp dp_loc)).
         """
         K, A = self.lay.K, self.aux.shape[1]
-        M = np.empty((K, 21, 21))
-        rhs_loc = np.empty((K, 21))
-        gp = np.empty((K, 21))
-        ga = np.empty((K, A))
         Pn = len(self._pos_rows) if self.energy == "osculating" else 3  # E_angle: 3 residuals
-        Z = np.empty((K, A, Pn + 1))
-        Jpos = np.empty((K, Pn, 21))
+        # the per-vertex arrays are reused from iteration to iteration
+        # (schur.Workspace); what is returned lives until the next assembly.
+        # The position Jacobian is written at fixed entries only, so its
+        # buffer is zeroed once.
+        ws = self._ws
+        M = ws.get("M", (K, 21, 21))
+        rhs_loc = ws.get("rhs_loc", (K, 21))
+        gp = ws.get("gp", (K, 21))
+        ga = ws.get("ga", (K, A))
+        Z = ws.get("Z", (K, A, Pn + 1))
+        Jpos = ws.get("Jpos", (K, Pn, 21))
         for sl, sub in self._chunks:
             self._local_blocks(sub, sl, mu_a, M[sl], rhs_loc[sl], gp[sl], ga[sl], Z[sl], Jpos[sl])
         size = self.sys.size
@@ -411,30 +420,22 @@ class Solver:
         is M = Jp^T (I - Ja_p H_aa^-1 Ja_p^T) Jp: a P x P weight between two
         thin products instead of 21 x A x 21 (P = 8 of 15 residuals for GGG).
         Stored for the back substitution: Z = H_aa^-1 [Ja_p^T | g_a]
-        (K, A, P+1) and Jp (K, P, 21)."""
-        r, Jp, Ja = self._residuals(self.X, self.aux[sl], lay)
-        K, R, A = Ja.shape
-        pos = self._pos_rows if A else slice(None)
-        Jp = Jp.reshape(K, R, 21)[:, pos]
-        rp = r[:, pos]
-        Jpos[:] = Jp
-        JpT = np.ascontiguousarray(Jp.transpose(0, 2, 1))  # contiguous: batched matmul is 10x faster
-        gp[:] = (JpT @ rp[:, :, None])[:, :, 0]
-        if A == 0:  # no auxiliaries (E_angle): nothing to eliminate
-            M[:] = JpT @ Jp
-            rhs_loc[:] = -gp
+        (K, A, P+1) and Jp (K, P, 21). E_c goes through the closed-form
+        elimination of :mod:`solver.schur`; E_angle has no auxiliaries, so
+        its blocks are plain Jp^T Jp."""
+        if self.energy == "osculating":
+            K = Jpos.shape[0]
+            schur.local_blocks(self.X, self.aux[sl], lay, self._plan, mu_a,
+                               Jpos.reshape(K, -1, 7, 3), (M, rhs_loc, gp, ga, Z),
+                               self._ws_chunk[sl.start])
             return
-        JaT = np.ascontiguousarray(Ja.transpose(0, 2, 1))
-        Haa = JaT @ Ja + mu_a * np.eye(A)
-        ga[:] = (JaT @ r[:, :, None])[:, :, 0]
-        Jap = np.ascontiguousarray(Ja[:, pos])  # (K, P, A)
-        Pn = Jap.shape[1]
-        # the auxiliary block is an arrowhead of 3x3 blocks: closed-form solve
-        Z[:] = EN.arrow_solve(Haa, np.concatenate([JaT[:, :, pos], ga[:, :, None]], axis=2))
-        W = np.eye(Pn) - Jap @ Z[:, :, :Pn]  # (K, P, P)
-        M[:] = JpT @ (W @ Jp)
-        t = rp - (Jap @ Z[:, :, Pn:])[:, :, 0]
-        rhs_loc[:] = -(JpT @ t[:, :, None])[:, :, 0]
+        r, Jp, _ = self._residuals(self.X, self.aux[sl], lay)
+        K, R = r.shape
+        Jp = Jpos[:] = Jp.reshape(K, R, 21)
+        JpT = np.ascontiguousarray(Jp.transpose(0, 2, 1))  # contiguous: batched matmul is 10x faster
+        gp[:] = (JpT @ r[:, :, None])[:, :, 0]
+        M[:] = JpT @ Jp
+        rhs_loc[:] = -gp
 
     def _solve_step(self, mu_p, mu_a):
         t0 = time.perf_counter()

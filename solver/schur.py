@@ -1,0 +1,182 @@
+"""Per-vertex elimination of the auxiliaries in closed form (Schur complement).
+
+The Gauss-Newton normal equations of E_c (paper Eq. 1-7, :mod:`solver.energy`)
+couple the auxiliaries of an interior vertex (its normal ``n`` and one
+binormal ``b_F`` per geodesic family) only to that vertex's residuals, so they
+are eliminated vertex by vertex, as in bundle adjustment. This module does it
+from the unit edges and the auxiliaries directly, without forming the
+residual Jacobian with respect to the auxiliaries (K x R x A, mostly zeros):
+
+* every residual that depends on positions is ``v . u`` with ``v`` an
+  auxiliary (``n`` or ``b_F``) and ``u`` a unit chord or edge
+  ``unit(p_plus - p_minus)``; its position gradient is ``+-g`` with
+  ``g = (v - (v . u) u) / |p_plus - p_minus|`` at the two stencil slots;
+* the auxiliary block of the normal matrix is an arrowhead of 3x3 blocks:
+  ``H_nn = 4 n n^T + sum_{u on n} u u^T + sum_F b_F b_F^T + mu I``,
+  ``H_FF = 4 b_F b_F^T + sum_{u on b_F} u u^T + n n^T + mu I`` and the only
+  coupling ``H_nF = b_F n^T`` (from ``n . b_F``) has rank one, so eliminating
+  the binormals changes ``H_nn`` by ``- sum_F (n^T H_FF^-1 n) b_F b_F^T``.
+
+Outputs are the pieces :class:`solver.optimize.Solver` scatters and keeps for
+the back substitution (P position residuals per vertex, A auxiliaries):
+``M = Jp^T (I - Ja_p H_aa^-1 Ja_p^T) Jp`` (K, 21, 21), the reduced right-hand
+side, the position and auxiliary gradients and ``Z = H_aa^-1 [Ja_p^T | g_a]``.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import energy as EN
+
+
+@dataclass(frozen=True)
+class Plan:
+    """Where the position residuals of one web kind live (fixed per layout).
+
+    keys: (P,) edge_units keys of the unit vectors u; blk: (P,) auxiliary
+    block of each (0 = n, 1 + g = b of the g-th geodesic family); plus, minus:
+    (P,) stencil slots of p_plus and p_minus; on_n: rows on n; on_b: per
+    geodesic family, its two rows.
+    """
+
+    keys: tuple
+    blk: np.ndarray
+    plus: np.ndarray
+    minus: np.ndarray
+    on_n: np.ndarray
+    on_b: tuple
+
+
+def plan(lay: EN.Layout) -> Plan:
+    """The position rows of ``lay`` in the order of ``lay.pos_rows``."""
+    keys, blk, plus, minus = ["cV", "cU"], [0, 0], [2, 4], [1, 3]
+    for g, f in enumerate(lay.geo):
+        keys += [(f, -1), (f, +1)]
+        blk += [1 + g, 1 + g]
+        plus += [0, EN.SLOT[(f, +1)]]
+        minus += [EN.SLOT[(f, -1)], 0]
+    for f in lay.asy:
+        keys += [(f, -1), (f, +1)]
+        blk += [0, 0]
+        plus += [0, EN.SLOT[(f, +1)]]
+        minus += [EN.SLOT[(f, -1)], 0]
+    blk = np.array(blk)
+    return Plan(tuple(keys), blk, np.array(plus), np.array(minus), np.flatnonzero(blk == 0),
+                tuple(np.flatnonzero(blk == 1 + g) for g in range(len(lay.geo))))
+
+
+def _outer(a, b):
+    return a[:, :, None] * b[:, None, :]
+
+
+class Workspace:
+    """Arrays reused from call to call: a web's per-vertex blocks are
+    megabytes, and fresh allocations of that size come back from the
+    operating system as new pages every iteration (a measurable part of the
+    assembly time). ``get(name, shape)`` returns the same array while the
+    shape stays; a new name or shape allocates it zeroed."""
+
+    def __init__(self):
+        self._a = {}
+
+    def get(self, name, shape):
+        a = self._a.get(name)
+        if a is None or a.shape != tuple(shape):
+            a = self._a[name] = np.zeros(shape)
+        return a
+
+
+def local_blocks(X, aux, lay: EN.Layout, pl: Plan, mu: float, Jp, out, ws: Workspace):
+    """Schur-reduced blocks of the interior vertices of ``lay``.
+
+    X: (N, 3) positions; aux: (K, A) auxiliaries; mu: auxiliary damping;
+    Jp: (K, P, 7, 3) buffer for the position Jacobian of the P position
+    residuals, written in place (only its nonzero entries: a buffer that
+    starts zeroed can be reused for every call with the same layout);
+    ws: scratch :class:`Workspace`.
+
+    Writes into ``out`` = (M (K, 21, 21), rhs (K, 21), gp (K, 21), ga (K, A),
+    Z (K, A, P+1)): M and rhs = -Jp^T (rp - Ja_p Z_g) the vertex's share of the reduced
+    system, gp = Jp^T rp and ga = Ja^T r the gradients (halved), and
+    Z = H_aa^-1 [Ja_p^T | g_a] so that da = -(Z_g + Z_J (Jp dp)).
+    Raises LinAlgError if an auxiliary block is singular.
+    """
+    K = lay.K
+    G = len(lay.geo)
+    P = pl.blk.size
+    M_out, rhs_out, gp_out, ga, Z = out
+    E = EN.edge_units(X, lay)
+    U = np.stack([E[k][0] for k in pl.keys], axis=1, out=ws.get("U", (K, P, 3)))
+    length = np.stack([E[k][1] for k in pl.keys], axis=1)  # (K, P)
+    n = aux[:, 0:3]
+    b = [aux[:, 3 + 3 * g:6 + 3 * g] for g in range(G)]
+    V = np.stack([n if k == 0 else b[k - 1] for k in pl.blk], axis=1,
+                 out=ws.get("V", (K, P, 3)))
+    rp = np.einsum("kpj,kpj->kp", V, U)
+    # position Jacobian: +-g at the two slots of every row
+    g = ws.get("g", (K, P, 3))
+    np.multiply(rp[:, :, None], U, out=g)
+    np.subtract(V, g, out=g)
+    g /= length[:, :, None]
+    rows = np.arange(P)
+    Jp[:, rows, pl.plus] = g
+    Jp[:, rows, pl.minus] = -g
+    # auxiliary blocks and gradient
+    eye = np.eye(3)
+    Un = U[:, pl.on_n]  # (K, n0, 3)
+    UnT = np.ascontiguousarray(Un.transpose(0, 2, 1))
+    r_nn = np.einsum("kj,kj->k", n, n) - 1.0
+    Hnn = 4.0 * _outer(n, n) + UnT @ Un + mu * eye
+    g_n = 2.0 * r_nn[:, None] * n + (UnT @ rp[:, pl.on_n, None])[:, :, 0]
+    nn = _outer(n, n)
+    Yn = np.zeros((K, 3, P + 1))
+    Yn[:, :, pl.on_n] = UnT
+    Dinv, DY, d, Ub = [], [], [], []
+    for k in range(G):
+        bk, on = b[k], pl.on_b[k]
+        Uk = U[:, on]  # (K, 2, 3)
+        UkT = np.ascontiguousarray(Uk.transpose(0, 2, 1))
+        r_bb = np.einsum("kj,kj->k", bk, bk) - 1.0
+        r_nb = np.einsum("kj,kj->k", n, bk)
+        Hnn += _outer(bk, bk)
+        g_n += r_nb[:, None] * bk
+        Hbb = 4.0 * _outer(bk, bk) + UkT @ Uk + nn + mu * eye
+        gb = 2.0 * r_bb[:, None] * bk + (UkT @ rp[:, on, None])[:, :, 0] + r_nb[:, None] * n
+        ga[:, 3 + 3 * k:6 + 3 * k] = gb
+        Yb = np.zeros((K, 3, P + 1))
+        Yb[:, :, on] = UkT
+        Yb[:, :, P] = gb
+        Di = EN.inv3(Hbb)
+        Dinv.append(Di)
+        DY.append(Di @ Yb)
+        d.append((Di @ n[:, :, None])[:, :, 0])
+        Ub.append(Uk)
+    ga[:, 0:3] = g_n
+    Yn[:, :, P] = g_n
+    # eliminate the binormals: rank-one updates of the normal's block
+    S = Hnn
+    for k in range(G):
+        sigma = np.einsum("kj,kj->k", n, d[k])
+        S -= sigma[:, None, None] * _outer(b[k], b[k])
+        q = np.einsum("kj,kjc->kc", n, DY[k])  # d_k^T Y_b = n^T D^-1 Y_b
+        Yn -= b[k][:, :, None] * q[:, None, :]
+    zn = EN.inv3(S) @ Yn  # (K, 3, P+1)
+    Z[:, 0:3] = zn
+    T = ws.get("T", (K, P, P + 1))  # Ja_p Z
+    T[:, pl.on_n] = Un @ zn
+    for k in range(G):
+        bz = np.einsum("kj,kjc->kc", b[k], zn)
+        zb = DY[k] - d[k][:, :, None] * bz[:, None, :]
+        Z[:, 3 + 3 * k:6 + 3 * k] = zb
+        T[:, pl.on_b[k]] = Ub[k] @ zb
+    Wm = np.subtract(np.eye(P), T[:, :, :P], out=ws.get("W", (K, P, P)))
+    t = rp - T[:, :, P]
+    J = Jp.reshape(K, P, 21)
+    JT = ws.get("JT", (K, 21, P))
+    JT[:] = J.transpose(0, 2, 1)  # contiguous: batched matmul is much faster
+    np.matmul(JT, np.matmul(Wm, J, out=ws.get("WJ", (K, P, 21))), out=M_out)
+    np.matmul(JT, t[:, :, None], out=rhs_out[:, :, None])
+    np.negative(rhs_out, out=rhs_out)
+    np.matmul(JT, rp[:, :, None], out=gp_out[:, :, None])

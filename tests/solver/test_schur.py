@@ -1,0 +1,82 @@
+"""The closed-form per-vertex elimination of the auxiliaries (solver.schur)
+against the same quantities computed densely from the residual Jacobians."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from solver import energy as EN
+from solver import optimize as OPT
+from solver import schur
+from tests import analytic as an
+
+
+def web_of(kind):
+    if kind == "GGG":
+        return an.sphere_ggg(7, 8)
+    if kind == "AGG":
+        return an.helicoid_agg(7, 8)
+    return an.catenoid_aag(7, 8)
+
+
+def dense_blocks(X, aux, lay, mu):
+    """M, rhs, gp, ga, Z per vertex from the full Jacobians and a dense solve."""
+    r, Jp, Ja = EN.residuals(X, aux, lay)
+    K, R, A = Ja.shape
+    pos = lay.pos_rows
+    J = Jp.reshape(K, R, 21)[:, pos]
+    H = np.einsum("kra,krb->kab", Ja, Ja) + mu * np.eye(A)
+    ga = np.einsum("kra,kr->ka", Ja, r)
+    Y = np.concatenate([Ja[:, pos].transpose(0, 2, 1), ga[:, :, None]], axis=2)
+    Z = np.linalg.solve(H, Y)
+    Jap = Ja[:, pos]
+    Wm = np.eye(len(pos)) - Jap @ Z[:, :, :-1]
+    M = J.transpose(0, 2, 1) @ Wm @ J
+    t = r[:, pos] - (Jap @ Z[:, :, -1:])[:, :, 0]
+    rhs = -np.einsum("kpi,kp->ki", J, t)
+    gp = np.einsum("kpi,kp->ki", J, r[:, pos])
+    return M, rhs, gp, ga, Z
+
+
+@pytest.mark.parametrize("kind", ["GGG", "AGG", "AAG"])
+@pytest.mark.parametrize("mu", [0.0, 1e-3])
+def test_local_blocks_match_the_dense_elimination(kind, mu):
+    P = web_of(kind)
+    rng = np.random.default_rng(5)
+    X = P.reshape(-1, 3) + rng.normal(scale=3e-3, size=(P.shape[0] * P.shape[1], 3))
+    lay = EN.layout(kind, *P.shape[:2])
+    aux = EN.init_aux(X, lay) + rng.normal(scale=0.05, size=(lay.K, lay.n_aux))
+    pl = schur.plan(lay)
+    assert list(pl.keys[:2]) == ["cV", "cU"] and pl.blk.size == lay.pos_rows.size
+    K, A, Pn = lay.K, lay.n_aux, pl.blk.size
+    Jp = np.zeros((K, Pn, 7, 3))
+    ws = schur.Workspace()
+    out = (np.empty((K, 21, 21)), np.empty((K, 21)), np.empty((K, 21)), np.empty((K, A)),
+           np.empty((K, A, Pn + 1)))
+    # twice, with different states: reused buffers must not keep stale values
+    for X_, aux_ in ((X + 0.01, aux * 1.1), (X, aux)):
+        schur.local_blocks(X_, aux_, lay, pl, mu, Jp, out, ws)
+    ref = dense_blocks(X, aux, lay, mu)
+    for name, got, want in zip(("M", "rhs", "gp", "ga", "Z"), out, ref):
+        scale = np.abs(want).max()
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-9 * scale, err_msg=name)
+    _, Jfull, _ = EN.residuals(X, aux, lay)
+    np.testing.assert_array_equal(Jp, Jfull[:, lay.pos_rows])
+
+
+def test_solver_steps_do_not_depend_on_the_chunking(monkeypatch):
+    """The assembly runs in chunks of vertices with reused buffers per chunk:
+    the step must be the same whatever the chunk size."""
+    P = web_of("GGG")
+    rng = np.random.default_rng(1)
+    P = P + rng.normal(scale=2e-3, size=P.shape)
+    pb = OPT.Problem("GGG", *P.shape[:2], 0.1, appro_ids=np.arange(8), appro_pos=P[0])
+    steps = []
+    for chunk, nchunk in ((OPT.CHUNK, 1), (7, 5)):  # 30 interior vertices
+        monkeypatch.setattr(OPT, "CHUNK", chunk)
+        s = OPT.Solver(pb, P, rule="gn")
+        assert len(s._chunks) == nchunk
+        for _ in range(2):
+            s.step()
+        steps.append(s.X.copy())
+    np.testing.assert_allclose(steps[1], steps[0], rtol=0, atol=1e-12)
