@@ -120,7 +120,8 @@ class IsoSolver(OPT.Solver):
         Sa = np.repeat(q[:, :, None], 4, axis=2)
         Sb = np.repeat(q[:, None, :], 4, axis=1)
         idx = self.sys.block_index(Sa, Sb)  # (Q, 4, 4, 3, 3)
-        self.idx_local = idx.transpose(0, 1, 3, 2, 4).reshape(Q, -1)
+        self.scatter = OPT.scatter_matrix(idx.transpose(0, 1, 3, 2, 4).reshape(Q, -1),
+                                          self.sys.size)
         self._refresh_linear()
         self.idx_diag = self.sys.diag_index()
         self.dof_local = (3 * q[:, :, None] + np.arange(3)).reshape(Q, -1)
@@ -147,8 +148,7 @@ class IsoSolver(OPT.Solver):
         Hq = JT @ J  # (Q, 12, 12)
         gq = np.einsum("qri,qr->qi", J, r)
         N3 = 3 * self.problem.m * self.problem.n
-        data = np.bincount(self.idx_local.ravel(), weights=Hq.reshape(Q, -1).ravel(),
-                           minlength=self.sys.size + 1)
+        data = self.scatter @ Hq.reshape(-1)
         g = np.bincount(self.dof_local.ravel(), weights=gq.ravel(), minlength=N3)
         g += self._add_common_terms(data, mu_p)
         return data, -g, g, np.zeros((Q, 0))

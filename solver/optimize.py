@@ -53,6 +53,22 @@ CHUNK = 2048
 GN_MU_AUX = 1e-6
 
 
+def scatter_matrix(idx: np.ndarray, size: int):
+    """The fixed sparse map from per-element local blocks to system storage.
+
+    idx: (E, B) storage slot of every entry of E local blocks (``size`` marks
+    an entry the storage does not keep: the upper half of a symmetric
+    matrix). Returns a CSR matrix (size + 1, E * B) of ones; ``T @
+    blocks.ravel()`` sums the blocks into storage (the last slot stays 0).
+    A sparse product skips the dropped half and runs about twice as fast as
+    ``np.bincount`` over all entries."""
+    flat = idx.ravel()
+    keep = np.flatnonzero(flat < size)
+    T = sp.csr_matrix((np.ones(keep.size), (flat[keep], keep)), shape=(size + 1, flat.size))
+    T.sum_duplicates()
+    return T
+
+
 @dataclass
 class Weights:
     """User-facing weights (paper Eq. 11, 19), in the paper's convention."""
@@ -262,7 +278,8 @@ class Solver:
         Sa = np.repeat(S[:, :, None], 7, axis=2)  # (K, 7, 7): row vertex
         Sb = np.repeat(S[:, None, :], 7, axis=1)  # column vertex
         idx = self.sys.block_index(Sa, Sb)  # (K, 7, 7, 3, 3)
-        self.idx_local = idx.transpose(0, 1, 3, 2, 4).reshape(S.shape[0], -1)
+        self.scatter = scatter_matrix(idx.transpose(0, 1, 3, 2, 4).reshape(S.shape[0], -1),
+                                      self.sys.size)
         self._refresh_linear()
         self.idx_diag = self.sys.diag_index()
         # per-vertex blocks are computed in chunks that stay in cache (a
@@ -384,9 +401,7 @@ class Solver:
         Jpos = ws.get("Jpos", (K, Pn, 21))
         for sl, sub in self._chunks:
             self._local_blocks(sub, sl, mu_a, M[sl], rhs_loc[sl], gp[sl], ga[sl], Z[sl], Jpos[sl])
-        size = self.sys.size
-        data = np.bincount(self.idx_local.ravel(), weights=M.reshape(K, -1).ravel(),
-                           minlength=size + 1)
+        data = self.scatter @ M.reshape(-1)
         g_common = self._add_common_terms(data, mu_p)
         N3 = 3 * self.problem.m * self.problem.n
         rhs = np.bincount(self.dof_local.ravel(), weights=rhs_loc.ravel(), minlength=N3) - g_common
