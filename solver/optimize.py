@@ -52,6 +52,11 @@ CHUNK = 2048
 #: Growth damping on auxiliaries (unit-free).
 GN_MU_AUX = 1e-6
 
+#: Step rules: 'gn' (growth), 'lm' (polish) and 'lmcap', an LM whose damping
+#: may not rise above the growth damping (an experiment for growth, compared
+#: side by side with 'gn' in bench/growth_rules.py; not a command-line choice).
+RULES = ("gn", "lm", "lmcap")
+
 
 def scatter_matrix(idx: np.ndarray, size: int):
     """The fixed sparse map from per-element local blocks to system storage.
@@ -156,8 +161,8 @@ class Solver:
         P0 = EN._check_web(P0)
         if P0.shape != (pb.m, pb.n, 3):
             raise ValueError(f"start web has shape {P0.shape}, expected {(pb.m, pb.n, 3)}")
-        if rule not in ("gn", "lm"):
-            raise ValueError(f"rule must be 'gn' or 'lm', not {rule!r}")
+        if rule not in RULES:
+            raise ValueError(f"rule must be one of {', '.join(RULES)}, not {rule!r}")
         self.rule = rule
         self.lay = EN.layout(pb.kind, pb.m, pb.n)
         if energy not in ("osculating", "angle"):
@@ -480,6 +485,8 @@ class Solver:
         with blas_threads(), np.errstate(over="ignore", invalid="ignore", divide="ignore"):
             if self.rule == "gn":
                 return self._step_gn()
+            if self.rule == "lmcap":
+                return self._step_lmcap()
             return self._step_lm()
 
     def _keep_best(self, E):
@@ -556,6 +563,52 @@ class Solver:
                 break
         return self._record(E0, self.mu, 0.0, False)
 
+    def _step_lmcap(self):
+        """LM with the damping capped at the growth damping ``mu_pos``.
+
+        Madsen-Nielsen updates below the cap; a step rejected at the cap is
+        taken anyway (bounded by ``max_step``, as the growth rule does), so
+        rejections cannot push the damping above the fairness stiffness and
+        freeze the modes only fairness controls (growth-stability.md)."""
+        cap = self.mu_pos
+        if self.mu is None:
+            self.mu = cap
+        E0 = self._E
+        for _ in range(30):
+            mu = min(self.mu, cap)
+            try:
+                dp, da, gp, ga = self._solve_step(mu, max(mu, self.mu_aux))
+            except np.linalg.LinAlgError as exc:
+                self.message = f"linear solve failed ({exc}); kept the best state"
+                raise _Breakdown(self.message) from exc
+            h = np.concatenate([dp.ravel(), da.ravel()])
+            norm = float(np.linalg.norm(h))
+            if not np.isfinite(norm):
+                self.message = "non-finite step; kept the best state"
+                raise _Breakdown(self.message)
+            if norm > self.max_step:
+                dp, da, h = dp * (self.max_step / norm), da * (self.max_step / norm), \
+                    h * (self.max_step / norm)
+                norm = self.max_step
+            Xn, An = self.X + dp, self.aux + da
+            En = self._energy(Xn, An)
+            pred = 0.5 * float(h @ (mu * h - np.concatenate([gp, ga.ravel()])))
+            rho = 0.5 * (E0["total"] - En["total"]) / pred if pred > 0 else -1.0
+            ok = np.isfinite(En["total"]) and rho > 0
+            if ok or mu >= cap:
+                if not np.isfinite(En["total"]):
+                    self.message = "energy became non-finite; kept the best state"
+                    raise _Breakdown(self.message)
+                self.X, self.aux, self._E = Xn, An, En
+                if ok:
+                    self.mu = mu * max(1 / 3, 1 - (2 * rho - 1) ** 3)
+                    self.nu = 2.0
+                self._keep_best(En)
+                return self._record(En, mu, norm, bool(ok))
+            self.mu = mu * self.nu
+            self.nu *= 2
+        return self._record(E0, self.mu, 0.0, False)
+
     # ----------------------------------------------------------------- run
     def iterate(self, iterations: int = 20, tolerance: float = 1e-5, rtol: float = 1e-10,
                 min_iterations: int = 0):
@@ -594,7 +647,7 @@ class Solver:
                     return
                 prev = rec["E_total"]
         finally:
-            if self.rule == "gn":
+            if self.rule in ("gn", "lmcap"):
                 self._restore_best()
 
     def _restore_best(self):

@@ -1,0 +1,59 @@
+"""The capped-damping LM ('lmcap'), the growth experiment compared side by
+side with the growth rule in bench/growth_rules.py."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from solver import energy as EN
+from solver import optimize as OPT
+from solver import web as W
+from tests import analytic as an
+
+
+def start(kind, amp=0.01, seed=4):
+    P = {"GGG": lambda: an.cylinder_ggg(7, 8, h=0.1), "AAG": lambda: an.catenoid_aag(7, 8, 0.08),
+         "AGG": lambda: an.helicoid_agg(7, 8, 0.08)}[kind]()
+    Q = P.copy()
+    Q[1:-1, 1:-1] += np.random.default_rng(seed).normal(scale=amp, size=Q[1:-1, 1:-1].shape)
+    m, n, _ = P.shape
+    pb = OPT.Problem(kind, m, n, W.reference_length(P[0]), appro_ids=np.arange(n),
+                     appro_pos=P[0].copy())
+    return pb, Q
+
+
+@pytest.mark.parametrize("kind", ["GGG", "AGG", "AAG"])
+def test_capped_lm_keeps_its_damping_below_the_growth_damping(kind):
+    pb, Q = start(kind, amp=0.002)
+    s = OPT.Solver(pb, Q, rule="lmcap")
+    E0 = EN.evaluate(Q, kind).E_c
+    res = s.run(iterations=15, tolerance=0, rtol=0)
+    assert res.nit == 15
+    assert all(0 < h["damping"] <= s.mu_pos * (1 + 1e-12) for h in res.history)
+    assert all(h["step"] <= s.max_step * (1 + 1e-12) for h in res.history)
+    # from noise of 2.5 % of the edge it converges like
+    # an LM: every step accepted, E_c down by orders of magnitude, and the
+    # damping falls below its cap
+    assert all(h["accepted"] for h in res.history)
+    assert EN.evaluate(res.web, kind).E_c < 1e-3 * E0
+    assert res.history[-1]["damping"] < 0.5 * s.mu_pos
+
+
+def test_capped_lm_takes_the_capped_step_when_nothing_lowers_the_energy():
+    """At the cap a rejected step is taken anyway (bounded), as the growth
+    rule does; the run then keeps the best state seen."""
+    pb, Q = start("GGG", amp=0.05, seed=7)
+    s = OPT.Solver(pb, Q, rule="lmcap", max_step=0.2)
+    s.mu = s.mu_pos  # at the cap from the start
+    E0 = s._E["total"]
+    res = s.run(iterations=8, tolerance=0, rtol=0)
+    assert np.isfinite(res.web).all()
+    assert all(h["step"] <= 0.2 * (1 + 1e-12) for h in res.history)
+    assert min(h["E_total"] for h in res.history) < E0
+    assert s._E["total"] == pytest.approx(min([E0] + [h["E_total"] for h in res.history]))
+
+
+def test_unknown_rule_is_refused():
+    pb, Q = start("GGG")
+    with pytest.raises(ValueError, match="lmcap"):
+        OPT.Solver(pb, Q, rule="newton")
