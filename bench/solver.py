@@ -8,7 +8,9 @@ Prints one JSON object (``--json``) or a table:
   (a triangular lattice centrally projected onto a sphere: great circles);
 * ``design_s`` and ``E_c``: a 42-row design from the paper's first curve
   (curve5.obj) for GGG, AAG and AGG with the paper's guide curve, with
-  ``--tolerance`` at the issue's target (3e-7 GGG, 1e-5 AAG/AGG);
+  ``--tolerance`` at the issue's target (3e-7 GGG, 1e-5 AAG/AGG); also
+  ``E_fair_per_vertex``, ``rows`` (the rows the design reached: growth stops
+  early when the web's inner part intersects itself) and ``stopped``;
 * ``peak_rss_mb``: peak resident memory of this process.
 
 The paper's files are read from ``GRIDSHELL_REFERENCE_DATA`` (default
@@ -72,7 +74,8 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="skip the 200 x 200 web and the designs")
     a = ap.parse_args(argv)
     have = os.path.exists(os.path.join(DATA, "curve5.obj"))
-    out = {"lm_iteration_ms": {}, "design_s": {}, "E_c": {}, "E_fair_per_vertex": {}}
+    out = {"lm_iteration_ms": {}, "design_s": {}, "E_c": {}, "E_fair_per_vertex": {},
+           "rows": {}, "stopped": {}}
     for kind in ("GGG", "AAG"):
         path = os.path.join(DATA, f"{kind}.obj")
         out["lm_iteration_ms"][f"{kind}_42x36"] = (
@@ -85,12 +88,15 @@ def main(argv=None):
         for key, kind, guide in (("GGG_curve5_42", "GGG", False), ("AAG_curve5_42", "AAG", False),
                                  ("AGG_curve5_guide_42", "AGG", True)):
             if not have:
-                out["design_s"][key] = out["E_c"][key] = out["E_fair_per_vertex"][key] = None
+                for k in ("design_s", "E_c", "E_fair_per_vertex", "rows", "stopped"):
+                    out[k][key] = None
                 continue
             secs, rep = design(kind, guide)
             out["design_s"][key] = secs
             out["E_c"][key] = rep["E_c"]
             out["E_fair_per_vertex"][key] = rep["E_fair_per_vertex"]
+            out["rows"][key] = rep["rows"]
+            out["stopped"][key] = rep["stopped"]
     out["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     if a.json:
         print(json.dumps(out))
