@@ -265,12 +265,43 @@ def test_design_is_scale_invariant(kind):
     np.testing.assert_allclose(sb.P, 1000 * sa.P, rtol=0, atol=1e-3 * W.bbd(sb.P))
 
 
+def test_agg_held_strip_fixes_the_web_in_its_domain_of_dependence():
+    """Why the held paper strip cannot be grown fair (the xfail below): in an
+    AGG web, V asymptotic makes the normal at (r, c) the binormal of V_r, and
+    the U chord, U and W osculating-plane conditions are then three equations
+    for the three coordinates of each new vertex (r+1, c), c >= 2 (paper Eq.
+    1-5). So a held strip leaves no freedom in its domain of dependence
+    (c >= r+1); only the end columns are free (fairness sets them). Growing
+    from the held first two rows of a fair AGG web reproduces that web there
+    (measured: to 0.025 L, while the end region differs by up to 0.65 L)."""
+    rows = 12
+    fair, _ = DS.run({"kind": "AGG", "strip": ref("AGG.obj"), "cols": 36,
+                      "diagonal": "mirrored", "rows": rows, "approximate": "curve"})
+    A = fair.P
+    held, rep = DS.run({"kind": "AGG", "strip": A[:2].copy(), "rows": rows})
+    assert rep["approximate"] == "strip"
+    B = held.P
+    assert B.shape == A.shape
+    L = W.reference_length(A[0])
+    for X in (A, B):
+        ev = EN.evaluate(X, "AGG")
+        assert ev.E_c <= 1e-5 and ev.E_fair_per_vertex <= 1e-4
+    dist = np.linalg.norm(B - A, axis=2) / L
+    r, c = np.meshgrid(np.arange(rows), np.arange(36), indexing="ij")
+    assert dist[:2].max() < 0.01  # the strip is held
+    assert dist[c >= r + 1].max() < 0.05
+
+
 @pytest.mark.parametrize("approximate", [
     pytest.param(None, marks=pytest.mark.xfail(strict=True, reason=(
-        "AGG grown from the paper's strip AGG.obj with the default approximation (the "
-        "strip, for --strip input) loses fairness and grows: E_fair/|V| 1.2e-3 and bbd "
-        "3.2 at 10 rows; 2.8e-3, bbd 16.2 and E_c 1.7e-4 at 42 rows (at d275221). "
-        "Approximating V_0 only gives 2.2e-5 and bbd 2.03"))),
+        "AGG grown from the paper's strip AGG.obj held (the --strip default, λ_appro 1, "
+        "linear) is the strip's exact continuation (test above), whose row spacing grows "
+        "1.25-1.3x per row (U edges 0.64 -> 3.73 L at column 18 by row 8; curve5's strip at "
+        "71 columns grows alike per arc length: geometry, not discretization): E_fair/|V| "
+        "1.2e-3, bbd 3.2 at 10 rows; at 42 rows a fold stops it at 26 rows, bbd 8.0. Growth "
+        "rule, sweeps, iterations, LM and offset propagation give the same web (0.003 L). "
+        "Only moving V_1 helps, which λ_appro 1 forbids; approximating V_0 only passes at "
+        "10 rows (2.2e-5, bbd 2.03) but squeezes V_1 onto V_0 and folds at 32 rows"))),
     "curve",
 ])
 def test_agg_from_the_papers_strip(approximate):
