@@ -121,10 +121,16 @@ def load_config(path: str) -> dict:
     return d
 
 
-#: λ_fair default per kind where it differs from the paper's 1e-4. AGG: with
-#: 1e-4 the U geodesics of curve5's AGG web focus near row 30 and growth breaks
-#: down (E_c 2e-4 at 42 rows, bbd 22); 1e-3 grows to 42 rows with E_c 7.8e-6,
-#: bbd 4.0 (the paper's AGG web from curve5 stops at 28 rows, bbd 4.9).
+#: λ_fair default per kind where it differs from the paper's 1e-4. AGG (curve5
+#: with guideCurve.obj, at 30c00e2): neither value reaches 42 rows. With V_1
+#: free, fairness squeezes V_1 onto V_0 where V_0 twists most (it shortens
+#: the rows' spacing, which grows along the web); the strip folds and growth
+#: stops: with 1e-4 at 34 rows (E_c 5.7e-6, E_fair/|V| 2.2e-3, bbd 6.8), with
+#: 1e-3 at 28 rows (E_c 1.8e-6, E_fair/|V| 4.3e-5, bbd 2.9). At the paper's own
+#: size (Fig. 2c, 28 rows, bbd 4.92) 1e-4 gives bbd 4.98, E_fair/|V| 8.1e-4,
+#: min |V_1 - V_0| 0.21 L; 1e-3 gives bbd 3.00, 5.2e-5 but min |V_1 - V_0|
+#: 0.02 L (nearly folded). 1e-3 is kept for its fairness figure until AGG
+#: growth reaches 42 rows at all.
 DEFAULT_FAIR = {"AGG": 1e-3}
 
 
