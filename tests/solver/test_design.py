@@ -275,10 +275,12 @@ def test_agg_held_strip_fixes_the_web_in_its_domain_of_dependence():
     from the held first two rows of a fair AGG web reproduces that web there
     (measured: to 0.025 L, while the end region differs by up to 0.65 L)."""
     rows = 12
-    fair, _ = DS.run({"kind": "AGG", "strip": ref("AGG.obj"), "cols": 36,
+    # λ_fair 1e-3 for both: the fairer web; the continuation amplifies
+    # differences about 1.25x per row, more so with less fairness
+    fair, _ = DS.run({"kind": "AGG", "strip": ref("AGG.obj"), "cols": 36, "lambda-fair": 1e-3,
                       "diagonal": "mirrored", "rows": rows, "approximate": "curve"})
     A = fair.P
-    held, rep = DS.run({"kind": "AGG", "strip": A[:2].copy(), "rows": rows})
+    held, rep = DS.run({"kind": "AGG", "strip": A[:2].copy(), "rows": rows, "lambda-fair": 1e-3})
     assert rep["approximate"] == "strip"
     B = held.P
     assert B.shape == A.shape
