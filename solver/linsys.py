@@ -67,6 +67,17 @@ class _Base:
         d = np.arange(3 * self.N)
         return self.entry_index(d, d)
 
+    #: solves with the factor of the last :meth:`solve` (set by ``solve``)
+    _again = None
+
+    def solve_again(self, rhs: np.ndarray) -> np.ndarray:
+        """Solve with the matrix of the last :meth:`solve` for another
+        right-hand side (3N,), reusing its factor: only the triangular solves
+        (a second step direction, e.g. the LM geodesic acceleration)."""
+        if self._again is None:
+            raise RuntimeError("solve_again before any solve")
+        return self._again(np.asarray(rhs, float))
+
 
 class BandedSystem(_Base):
     """Lower banded storage ``ab[i - j, j] = A[i, j]`` in a grid ordering.
@@ -109,9 +120,16 @@ class BandedSystem(_Base):
         perm = (3 * self.order[:, None] + np.arange(3)).ravel()  # dof -> position
         b = np.empty(self.ndof)
         b[perm] = rhs
+        self._again = None
         c = sla.cholesky_banded(ab, lower=True, check_finite=False)
-        x = sla.cho_solve_banded((c, True), b, check_finite=False)
-        return x[perm]
+
+        def again(rhs):
+            b = np.empty(self.ndof)
+            b[perm] = rhs
+            return sla.cho_solve_banded((c, True), b, check_finite=False)[perm]
+
+        self._again = again
+        return again(rhs)
 
 
 class SuperLUSystem(_Base):
@@ -143,6 +161,7 @@ class SuperLUSystem(_Base):
         return np.where(self._key[pos] == key, pos, self.size)
 
     def solve(self, data, rhs):
+        self._again = None
         A = sp.csc_matrix((data[: self.size], self.indices, self.indptr),
                           shape=(self.ndof, self.ndof))
         try:
@@ -153,7 +172,8 @@ class SuperLUSystem(_Base):
         # no pivoting on a symmetric matrix: the pivots are those of L D L^T
         if not np.all(lu.U.diagonal() > 0):
             raise np.linalg.LinAlgError("matrix is not positive definite")
-        return lu.solve(rhs)
+        self._again = lu.solve
+        return lu.solve(np.asarray(rhs, float))
 
 
 # ---------------------------------------------------------------------------
@@ -306,13 +326,20 @@ class CompactBandedSystem(_BlockStorage):
         ab = self._ab
         ab.fill(0.0)
         ab[self.bpos] = data[self.src]
+        self._again = None
         c = sla.cholesky_banded(ab.reshape(self.bw + 1, self.ndof, order="F"), lower=True,
                                 overwrite_ab=True, check_finite=False)
-        y = sla.cho_solve_banded((c, True), np.asarray(rhs, float)[self.pdof],
-                                 overwrite_b=True, check_finite=False)
-        x = np.empty_like(y)
-        x[self.pdof] = y
-        return x
+
+        def again(rhs):
+            # c lives in the persistent band array until the next solve
+            y = sla.cho_solve_banded((c, True), rhs[self.pdof], overwrite_b=True,
+                                     check_finite=False)
+            x = np.empty_like(y)
+            x[self.pdof] = y
+            return x
+
+        self._again = again
+        return again(np.asarray(rhs, float))
 
 
 def _nd_positions(m: int, n: int, leaf: int):
@@ -579,7 +606,9 @@ class MultifrontalSystem(_BlockStorage):
         return x
 
     def solve(self, data, rhs):
+        self._again = None
         self.factor(data)
+        self._again = self.solve_factored
         return self.solve_factored(rhs)
 
 
@@ -623,6 +652,7 @@ class NDSuperLUSystem(_BlockStorage):
         self.indptr = np.searchsorted(J2[o], np.arange(self.ndof + 1))
 
     def solve(self, data, rhs):
+        self._again = None
         A = sp.csc_matrix((data[self.src], self.rows, self.indptr), shape=(self.ndof, self.ndof))
         try:
             lu = spla.splu(A, permc_spec="NATURAL", diag_pivot_thresh=0.0,
@@ -631,10 +661,15 @@ class NDSuperLUSystem(_BlockStorage):
             raise np.linalg.LinAlgError(str(e)) from None
         if np.any(lu.U.diagonal() <= 0):
             raise np.linalg.LinAlgError("matrix is not positive definite")
-        y = lu.solve(np.asarray(rhs, float)[self.pdof])
-        x = np.empty_like(y)
-        x[self.pdof] = y
-        return x
+
+        def again(rhs):
+            y = lu.solve(rhs[self.pdof])
+            x = np.empty_like(y)
+            x[self.pdof] = y
+            return x
+
+        self._again = again
+        return again(np.asarray(rhs, float))
 
 
 #: ``make_system(backend="auto")`` keeps the (compact) banded solver while the

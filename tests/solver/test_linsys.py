@@ -87,6 +87,31 @@ def test_solves_random_spd(backend, m, n, kind):
     assert np.allclose(x2, 0.5 * x, rtol=1e-9, atol=1e-12 * np.abs(x).max())
 
 
+@pytest.mark.parametrize("backend", list(BACKENDS))
+def test_solve_again_reuses_the_last_factor(backend):
+    """solve_again solves with the matrix of the last solve (not a later or
+    failed one), for a right-hand side the first solve did not see."""
+    m, n = 9, 7
+    rng = np.random.default_rng(8)
+    pairs, groups = web_pattern("AAG", m, n)
+    terms, A, shift = random_spd(m, n, groups, rng)
+    sys_ = BACKENDS[backend](m, n, pairs)
+    with pytest.raises(RuntimeError):
+        sys_.solve_again(np.ones(3 * m * n))
+    data = assemble(sys_, terms, shift)
+    sys_.solve(data, rng.standard_normal(3 * m * n))
+    rhs = rng.standard_normal(3 * m * n)
+    rhs_copy = rhs.copy()
+    x = sys_.solve_again(rhs)
+    assert np.linalg.norm(A @ x - rhs) <= 1e-10 * np.linalg.norm(rhs)
+    np.testing.assert_array_equal(rhs, rhs_copy)  # the caller's array is left alone
+    # after a failed factorization there is no factor to reuse
+    with pytest.raises(np.linalg.LinAlgError):
+        sys_.solve(-data, rhs)
+    with pytest.raises(RuntimeError):
+        sys_.solve_again(rhs)
+
+
 @pytest.mark.parametrize("runcost", [0.0, 1e12])
 def test_multifrontal_extend_add_paths(monkeypatch, runcost):
     """Slice (contiguous runs) and fancy-index extend-add give the same result."""
