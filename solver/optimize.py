@@ -25,6 +25,13 @@ Step rules (``rule``):
   only fairness controls; ``shared/notes/growth-stability.md``).
 * ``"lm"``: Levenberg-Marquardt with Madsen-Nielsen gain-ratio damping,
   accepting only steps that lower the total energy: for polishing finished webs.
+  The damping is scaled per position dof (Marquardt, largest diagonal of
+  J^T J seen) and each step carries Transtrum and Sethna's geodesic
+  acceleration: a web whose optimum lies far away (the paper's AAG web, made
+  with its A/G weight 0.01: up to 14 edge lengths) is reached along a curved
+  valley that plain LM steps keep leaving (10 iterations: E_c 4.9e-5 -> 1.1e-5
+  with acceleration, 3.1e-5 without; the optimum, 4.8e-6, in about 45
+  iterations instead of about 490).
 """
 from __future__ import annotations
 
@@ -50,6 +57,14 @@ CHUNK = 2048
 
 #: Growth damping on auxiliaries (unit-free).
 GN_MU_AUX = 1e-6
+
+#: LM geodesic acceleration: difference step along h for the second
+#: directional derivative of the residuals, and the largest 2 |a| / |h| that
+#: is accepted (Transtrum and Sethna's 0.1 and 0.75).
+ACCEL_FD = 0.1
+ACCEL_ALPHA = 0.75
+#: LM Marquardt scaling: floor of a position dof's scale, relative to the largest.
+SCALE_FLOOR = 1e-6
 
 
 @dataclass
@@ -150,14 +165,19 @@ class Solver:
         self.energy = energy
         #: LM: per-vertex auxiliary iterations after each trial step (variable
         #: projection: the auxiliaries then sit at their optimum for the new
-        #: positions). Off by default: in 10 LM iterations on the paper's webs
-        #: it took AAG.obj to 2.5e-5 instead of 3.1e-5 but GGG.obj to 5.2e-8
-        #: instead of 2.1e-8, and costs ~9 ms per iteration at 42 x 36.
+        #: positions). Off by default: in 10 plain LM iterations on the paper's
+        #: webs it took AAG.obj to 2.5e-5 instead of 3.1e-5 but GGG.obj to
+        #: 5.2e-8 instead of 2.1e-8, and costs ~9 ms per iteration at 42 x 36.
         self.reproject = 0
-        #: Madsen-Nielsen tau: the first LM damping is tau * max diag(H). The
-        #: damping settles near 1e-6 on the paper's webs whatever tau (tried
-        #: 1e-6 ... 1e-10; Marquardt's diag(H) scaling and undamped
-        #: auxiliaries were no better either).
+        #: LM: geodesic acceleration (see :meth:`_accelerated`). Without it a
+        #: polish that must move the web far (AAG.obj: up to 14 edge lengths
+        #: to the optimum) crawls: steps below mu ~ 3e-6 miss the curved
+        #: valley and are rejected (gain ratio ~0.5), and neither tau (1e-6 ...
+        #: 1e-10), nor the Marquardt scaling alone, nor the exact Hessian helped.
+        self.accelerate = True
+        #: Madsen-Nielsen tau: the first LM damping is tau D, with D the
+        #: Marquardt scaling (largest diagonal of J^T J seen, per position dof;
+        #: one value for all auxiliaries).
         self.lm_tau = 1e-6
         self.origin = P0.reshape(-1, 3).mean(axis=0)
         self.L = float(pb.L)
@@ -178,6 +198,8 @@ class Solver:
         self._build_system(backend)
         self.mu = None  # LM damping, set at the first LM step
         self.nu = 2.0
+        self.scale_pos = None  # LM Marquardt scaling of the position dofs (3N,)
+        self.scale_aux = 0.0  # and of the auxiliaries (one value)
         self.history = []
         self.nit = 0
         self.timing = {"assembly": 0.0, "solve": 0.0}
@@ -499,35 +521,38 @@ class Solver:
         return self._record(E, self.mu_pos, norm, True)
 
     def _step_lm(self):
+        """One LM iteration: damped GN steps (damping mu D, D the Marquardt
+        scaling) with geodesic acceleration, until one lowers the total energy
+        (Madsen-Nielsen gain ratio and damping update)."""
         E0 = self._E
+        lin = self._linearization()
         if self.mu is None:
-            # Madsen-Nielsen start: tau * max diagonal of the normal matrix
-            # (aux damped as in growth so that degenerate vertices stay invertible)
-            try:
-                data, *_ = self._assemble(0.0, self.mu_aux)
-                dmax = float(data[self.idx_diag].max())
-            except np.linalg.LinAlgError:
-                dmax = 1.0
-            self.mu = self.lm_tau * max(dmax if np.isfinite(dmax) else 1.0, 1e-12)
+            self.mu = self.lm_tau
         for _ in range(30):
+            mu_p, mu_a = self.mu * self.scale_pos, self.mu * self.scale_aux
             try:
-                dp, da, gp, ga = self._solve_step(self.mu, self.mu)
+                dp, da, gp, ga = self._solve_step(mu_p, mu_a)
+                step = self._accelerated(lin, dp, da, mu_a)
             except np.linalg.LinAlgError:
+                step = None
+            if step is None:  # singular, or the acceleration says: too far
                 self.mu *= self.nu
                 self.nu *= 2
                 continue
-            Xn, An = self.X + dp, self.aux + da
+            Xn, An = self.X + step[0], self.aux + step[1]
             En = self._energy(Xn, An)
             if self.reproject and self.energy == "osculating" and np.isfinite(En["total"]):
                 An, _ = EN.minimize_aux(Xn, self.lay, An, iterations=self.reproject)
                 En = self._energy(Xn, An)
-            # gain ratio with F = E / 2: predicted decrease 1/2 h^T (mu h - g)
+            # gain ratio with F = E / 2 and the model's decrease for the
+            # velocity h: 1/2 h^T (mu D h - g)
             h = np.concatenate([dp.ravel(), da.ravel()])
             g = np.concatenate([gp, ga.ravel()])
-            pred = 0.5 * float(h @ (self.mu * h - g))
+            muh = np.concatenate([mu_p * dp.ravel(), mu_a * da.ravel()])
+            pred = 0.5 * float(h @ (muh - g))
             actual = 0.5 * (E0["total"] - En["total"])
             rho = actual / pred if pred > 0 else -1.0
-            norm = float(np.linalg.norm(h))
+            norm = float(np.sqrt(np.sum(step[0] ** 2) + np.sum(step[1] ** 2)))
             if np.isfinite(En["total"]) and rho > 0:
                 self.X, self.aux, self._E = Xn, An, En
                 self.mu *= max(1 / 3, 1 - (2 * rho - 1) ** 3)
@@ -539,6 +564,92 @@ class Solver:
             if norm < 1e-14 * (1 + float(np.linalg.norm(self.X))):
                 break
         return self._record(E0, self.mu, 0.0, False)
+
+    def _linearization(self):
+        """The web energy's residuals and Jacobians at the current state,
+        shared by every trial of one LM iteration (:class:`_Linearization`),
+        and the Marquardt scaling updated with their diagonal of J^T J."""
+        r, Jp, Ja = self._residuals(self.X, self.aux)
+        K, R, A = Ja.shape
+        Jp = Jp.reshape(K, R, -1)
+        # only these rows depend on positions (all of them without auxiliaries)
+        pos = self._pos_rows if A else np.arange(R)
+        lin = _Linearization(r, np.ascontiguousarray(Jp[:, pos]), pos, Ja)
+        self._update_scaling(lin)
+        return lin
+
+    def _update_scaling(self, lin):
+        """Marquardt scaling: per position dof the largest diagonal of J^T J
+        seen (all terms), for the auxiliaries the largest of their diagonals
+        (one value: their blocks differ little). Keeping the largest (More)
+        stops the damping from falling where the energy once was stiff; a
+        floor keeps dofs that no term stiffens (a corner without fairness)
+        invertible."""
+        N3 = 3 * self.problem.m * self.problem.n
+        d = np.bincount(self.dof_local.ravel(),
+                        weights=np.einsum("kpj,kpj->kj", lin.Jp, lin.Jp).ravel(), minlength=N3)
+        d += np.repeat(self.H_lin.tocsr().diagonal(), 3)
+        if self.guide_ids.size:
+            _, Jg = self._guide_terms(self.X)
+            d[(3 * self.guide_ids[:, None] + np.arange(3)).ravel()] += np.einsum(
+                "rji,rji->ri", Jg, Jg).ravel()
+        # a degenerate vertex (zero edge) must not poison the running maximum
+        d = np.where(np.isfinite(d), d, 0.0)
+        if self.scale_pos is not None:
+            d = np.maximum(self.scale_pos, d)
+        self.scale_pos = np.maximum(d, SCALE_FLOOR * max(d.max(), 1e-300))
+        if lin.Ja.size:
+            da = np.einsum("kaa->ka", lin.H0)
+            da = da[np.isfinite(da)]
+            self.scale_aux = max(self.scale_aux, float(da.max()) if da.size else 1.0)
+
+    def _accelerated(self, lin, dp, da, mu_a):
+        """The trial step h + a/2 with Transtrum and Sethna's geodesic
+        acceleration a (Improvements to the Levenberg-Marquardt algorithm,
+        2012): the second-order correction that keeps a step along a curved
+        valley of the energy. a solves the step's damped system with J^T r''
+        on the right, r'' the second directional derivative of the residuals
+        along h (central differences; the linear and guide terms have none).
+
+        Returns (positions (N, 3), auxiliaries (K, A)), or None when
+        2 |a| / |h| > ACCEL_ALPHA (the step reaches beyond its second-order
+        model: more damping). Without acceleration, (dp, da)."""
+        if not self.accelerate:
+            return dp, da
+        t = ACCEL_FD
+        rp = self._residuals(self.X + t * dp, self.aux + t * da, jac=False)
+        rm = self._residuals(self.X - t * dp, self.aux - t * da, jac=False)
+        v = (rp - 2 * lin.r + rm) / t ** 2  # (K, R)
+        if not np.all(np.isfinite(v)):
+            return None
+        ap, aa = self._solve_again(v, lin, mu_a)
+        size_h = np.sqrt(np.sum(dp ** 2) + np.sum(da ** 2))
+        size_a = np.sqrt(np.sum(ap ** 2) + np.sum(aa ** 2))
+        if not np.isfinite(size_a) or 2 * size_a > ACCEL_ALPHA * size_h:
+            return None
+        return dp + 0.5 * ap, da + 0.5 * aa
+
+    def _solve_again(self, v, lin, mu_a):
+        """Solve the last step's damped system (J^T J + D) x = -J^T v for other
+        web-energy residuals v (K, R) (zero on the linear and guide rows),
+        with the factor of the last solve and the Jacobians of ``lin`` (the
+        current state). The auxiliaries are eliminated per vertex as in the
+        step: y = H_aa^-1 Ja^T v, S x_p = -sum Jp^T (v - Ja y) (position rows),
+        x_a = -(y + H_aa^-1 Ja^T Jp x_p). Returns (x_p (N, 3), x_a (K, A))."""
+        N3 = 3 * self.problem.m * self.problem.n
+        w = v[:, lin.pos]
+        if lin.Ja.size:
+            Haa = lin.H0 + mu_a * np.eye(lin.Ja.shape[2])
+            y = EN.arrow_solve(Haa, lin.JaT @ v[:, :, None])  # (K, A, 1)
+            w = w - (lin.Ja_pos @ y)[:, :, 0]
+        rhs = -np.bincount(self.dof_local.ravel(),
+                           weights=np.einsum("kpj,kp->kj", lin.Jp, w).ravel(), minlength=N3)
+        xp = self.sys.solve_again(rhs)
+        if not lin.Ja.size:
+            return xp.reshape(-1, 3), np.zeros_like(self.aux)
+        jx = np.einsum("kpj,kj->kp", lin.Jp, xp[self.dof_local])
+        xa = -(y + EN.arrow_solve(Haa, lin.Ja_posT @ jx[:, :, None]))[:, :, 0]
+        return xp.reshape(-1, 3), xa
 
     # ----------------------------------------------------------------- run
     def iterate(self, iterations: int = 20, tolerance: float = 1e-5, rtol: float = 1e-10,
@@ -602,6 +713,21 @@ class Solver:
                            bool(tolerance > 0 and Ec <= tolerance) or (tolerance == 0 and Ec == 0),
                            self.status, self.message, self.nit - start, self.history[start:],
                            time.perf_counter() - t0)
+
+
+class _Linearization:
+    """Residuals and Jacobians of the web energy at one state (see
+    :meth:`Solver._linearization`): r (K, R); Jp (K, P, nloc) on the P rows
+    ``pos`` that depend on positions; Ja (K, R, A); and derived from Ja its
+    transpose JaT (K, A, R), position rows Ja_pos (K, P, A) and their
+    transpose Ja_posT, and H0 = Ja^T Ja (K, A, A)."""
+
+    def __init__(self, r, Jp, pos, Ja):
+        self.r, self.Jp, self.pos, self.Ja = r, Jp, pos, Ja
+        self.JaT = np.ascontiguousarray(Ja.transpose(0, 2, 1))
+        self.Ja_pos = np.ascontiguousarray(Ja[:, pos])
+        self.Ja_posT = np.ascontiguousarray(self.JaT[:, :, pos])
+        self.H0 = self.JaT @ Ja
 
 
 class _Breakdown(RuntimeError):

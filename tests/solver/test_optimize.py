@@ -140,6 +140,26 @@ def test_gradient_and_step_match_dense_system(kind):
         np.testing.assert_allclose(dp.ravel(), h[:3 * N], rtol=0, atol=1e-7 * scale)
         np.testing.assert_allclose(da.ravel(), h[3 * N:], rtol=0, atol=1e-7 * scale)
 
+    # the LM's Marquardt scaling is the diagonal of J^T J over the positions
+    # (all terms), and one value, the largest auxiliary diagonal, for the auxiliaries
+    JtJd = np.einsum("ij,ij->j", J, J)
+    lin = s._linearization()
+    np.testing.assert_allclose(s.scale_pos, JtJd[:3 * N], rtol=1e-10, atol=1e-12 * JtJd.max())
+    assert s.scale_aux == pytest.approx(JtJd[3 * N:].max(), rel=1e-10)
+    # per-dof position damping, and a second right-hand side solved with the
+    # same factor (the geodesic acceleration): the dense damped solve with the
+    # E_c rows' residuals replaced by v (the linear and guide rows by zero)
+    mu_p = 1e-5 * rng.uniform(0.5, 2.0, 3 * N)
+    mu_a = 1e-7
+    s._solve_step(mu_p, mu_a)
+    v = rng.normal(size=lin.r.shape)
+    xp, xa = s._solve_again(v, lin, mu_a)
+    H = J.T @ J + np.diag(np.concatenate([mu_p, np.full(K * A, mu_a)]))
+    x = np.linalg.solve(H, -parts["E_c"][1].T @ v.ravel())
+    scale = np.abs(x).max()
+    np.testing.assert_allclose(xp.ravel(), x[:3 * N], rtol=0, atol=1e-7 * scale)
+    np.testing.assert_allclose(xa.ravel(), x[3 * N:], rtol=0, atol=1e-7 * scale)
+
 
 # --------------------------------------------------------------------------- step rules
 
@@ -247,35 +267,78 @@ def test_perturbed_closed_form_web_improves(kind):
 # --------------------------------------------------------------------------- the paper's webs
 
 
-@pytest.mark.parametrize("name", [
-    "GGG",
-    pytest.param("AAG", marks=pytest.mark.xfail(strict=True, reason=(
-        "LM polish of AAG.obj (strip approximation, paper weights) only halves E_c in "
-        "10 iterations (4.89e-5 -> 2.45e-5 at d275221); growth-stability.md measured about "
-        "an order of magnitude within a few to ten iterations"))),
-])
+_polished = {}
+
+
+def polished(name, iterations=10, accelerate=True, rtol=0.0):
+    """LM polish of the paper's web ``name`` (strip approximation, paper
+    weights): (start evaluation, result, solver, start total). Cached: the
+    AAG runs serve several tests."""
+    key = (name, iterations, accelerate, rtol)
+    if key not in _polished:
+        P, _ = objio.read_web_obj(ref(f"{name}.obj"), cols=36)
+        s = OPT.Solver(problem(P, name, appro="strip"), P, rule="lm")
+        s.accelerate = accelerate
+        E0 = s._E["total"]
+        res = s.run(iterations=iterations, tolerance=0, rtol=rtol)
+        _polished[key] = (EN.evaluate(P, name), res, s, E0)
+    return _polished[key]
+
+
+#: How far fairness (E_fair/|V|) may rise in 10 polish iterations. GGG.obj is
+#: far from fair for this energy and gets fairer; AAG.obj (made with the
+#: paper's A/G weight 0.01) sits at another trade-off: the optimum of this
+#: energy (A/G weight 1, both strip rows held) has E_fair/|V| 4.5e-5, 1.66 x
+#: the start, and 10 iterations are at 1.21 x.
+FAIR_RISE = {"GGG": 1.10, "AAG": 1.35}
+
+
+@pytest.mark.parametrize("name", ["GGG", "AAG"])
 def test_polish_reference_web(name):
-    P, _ = objio.read_web_obj(ref(f"{name}.obj"), cols=36)
-    ev0 = EN.evaluate(P, name)
-    s = OPT.Solver(problem(P, name, appro="strip"), P, rule="lm")
-    res = s.run(iterations=10, tolerance=0)
-    assert res.nit <= 10
+    """10 LM iterations on the paper's finished web: every step accepted and
+    lowering the total, E_c well below the paper's (GGG.obj 3.1e-7 -> 1.7e-8,
+    AAG.obj 4.9e-5 -> 1.1e-5 at the commit of this test; without geodesic
+    acceleration AAG.obj reached only 3.1e-5)."""
+    ev0, res, _, E0 = polished(name)
+    assert res.nit == 10
     ev = EN.evaluate(res.web, name)
     assert np.isfinite(res.web).all()
-    assert ev.E_fair_per_vertex <= 1.10 * ev0.E_fair_per_vertex
+    tot = [E0] + [h["E_total"] for h in res.history]
+    assert all(h["accepted"] for h in res.history)
+    assert all(b < a for a, b in zip(tot, tot[1:]))
+    assert ev.E_fair_per_vertex <= FAIR_RISE[name] * ev0.E_fair_per_vertex
     assert ev.E_c <= 0.3 * ev0.E_c, (ev0.E_c, ev.E_c)
 
 
-def test_polish_reference_web_aag_lowers_E_c():
-    """The part of the AAG polish that holds: a steady decrease."""
-    P, _ = objio.read_web_obj(ref("AAG.obj"), cols=36)
-    ev0 = EN.evaluate(P, "AAG")
-    s = OPT.Solver(problem(P, "AAG", appro="strip"), P, rule="lm")
-    res = s.run(iterations=10, tolerance=0)
-    ev = EN.evaluate(res.web, "AAG")
-    assert ev.E_c < 0.9 * ev0.E_c
-    assert ev.E_fair_per_vertex <= 1.10 * ev0.E_fair_per_vertex
+def test_polish_aag_gets_near_the_optimum_of_its_energy():
+    """What limits the AAG polish is the way to the optimum, not the energy:
+    the optimum of the same energy (strip held with weight 1) has E_c 4.8e-6,
+    but reaching it moves the far rows by up to 14 edge lengths. Plain LM
+    crawls there (rejected steps below mu ~ 3e-6: 10 iterations at 3.1 x the
+    optimal total, 486 iterations to converge); with geodesic acceleration
+    10 iterations are at 1.55 x and the optimum is reached in about 45."""
+    _, res10, _, _ = polished("AAG")
+    _, res, s, _ = polished("AAG", iterations=150, rtol=1e-6)
+    assert res.status == "rtol" and res.nit <= 80
     assert all(h["accepted"] for h in res.history)
+    opt_total = s._E["total"]
+    opt_Ec = EN.evaluate(res.web, "AAG").E_c
+    assert opt_Ec <= 1e-5
+    assert res10.history[-1]["E_total"] <= 1.8 * opt_total
+    assert EN.evaluate(res10.web, "AAG").E_c <= 3.0 * opt_Ec
+    # the optimum lies far from the paper's web (why the way there is long)
+    P, _ = objio.read_web_obj(ref("AAG.obj"), cols=36)
+    move = np.linalg.norm(res.web - P, axis=2).max() / W.reference_length(P[0])
+    assert move > 5.0
+
+
+def test_polish_aag_without_acceleration_stays_far_from_the_optimum():
+    """The control of the test above: the same LM without geodesic
+    acceleration (Madsen-Nielsen damping on the Marquardt scaling only) ends
+    10 iterations at more than twice the optimal total."""
+    _, res, _, _ = polished("AAG", accelerate=False)
+    _, res_opt, s, _ = polished("AAG", iterations=150, rtol=1e-6)
+    assert res.history[-1]["E_total"] > 2.0 * s._E["total"]
 
 
 # --------------------------------------------------------------------------- units
