@@ -138,6 +138,23 @@ def test_polish_rule_auto_is_lm_and_gn_can_be_forced():
     assert lm["E_c"] < EN.evaluate(P, "AAG").E_c
 
 
+def test_polish_of_the_papers_aag_web_reaches_the_target():
+    """The paper's finished AAG web through the command-line path (--web,
+    --rows equal to its rows, default weights and tolerance 1e-5): the polish
+    reaches E_c <= 1e-5 (five times better than the paper's 4.9e-5) within
+    its first round, at the paper's weights (before geodesic acceleration:
+    50 iterations over three rounds, λ_appro lowered to 0.01), holding the strip."""
+    P, _ = objio.read_web_obj(ref("AAG.obj"), cols=36)
+    s, rep = DS.run({"kind": "AAG", "web": ref("AAG.obj"), "cols": 36, "rows": 42})
+    assert rep["approximate"] == "strip"
+    assert rep["converged"] and rep["E_c"] <= 1e-5
+    assert rep["E_c"] == pytest.approx(EN.evaluate(s.P, "AAG").E_c, rel=1e-12)
+    assert 0 < rep["iterations"] <= DS.DEFAULTS["iterations"]
+    assert all(h["accepted"] for h in rep["history"])
+    assert rep["E_fair_per_vertex"] <= 1.35 * EN.evaluate(P, "AAG").E_fair_per_vertex
+    np.testing.assert_allclose(s.P[:2], P[:2], atol=0.01 * W.reference_length(P[0]))
+
+
 def test_zero_iterations_propagates_only():
     s, rep = DS.run({"kind": "GGG", "curve": ref("curve5.obj"), "rows": 4, "iterations": 0})
     assert s.P.shape == (4, 36, 3) and np.isfinite(s.P).all()
