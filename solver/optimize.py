@@ -568,13 +568,21 @@ class Solver:
     def _linearization(self):
         """The web energy's residuals and Jacobians at the current state,
         shared by every trial of one LM iteration (:class:`_Linearization`),
-        and the Marquardt scaling updated with their diagonal of J^T J."""
-        r, Jp, Ja = self._residuals(self.X, self.aux)
-        K, R, A = Ja.shape
-        Jp = Jp.reshape(K, R, -1)
-        # only these rows depend on positions (all of them without auxiliaries)
-        pos = self._pos_rows if A else np.arange(R)
-        lin = _Linearization(r, np.ascontiguousarray(Jp[:, pos]), pos, Ja)
+        and the Marquardt scaling updated with their diagonal of J^T J.
+        Computed in the assembly's vertex chunks and kept only on the rows
+        that need them, so that a 200 x 200 web holds ~150 MB, not ~400."""
+        K, A = self.aux.shape
+        chunks = getattr(self, "_chunks", None) or [(slice(0, K), None)]
+        lin = None
+        for sl, sub in chunks:
+            r, Jp, Ja = (self._residuals(self.X, self.aux[sl], sub) if sub is not None
+                         else self._residuals(self.X, self.aux))
+            if lin is None:
+                R = r.shape[1]
+                # only these rows depend on positions (all of them without auxiliaries)
+                pos = self._pos_rows if A else np.arange(R)
+                lin = _Linearization(K, R, pos, Jp[0].size // R, A)
+            lin.fill(sl, r, Jp.reshape(r.shape + (-1,)), Ja)
         self._update_scaling(lin)
         return lin
 
@@ -598,7 +606,7 @@ class Solver:
         if self.scale_pos is not None:
             d = np.maximum(self.scale_pos, d)
         self.scale_pos = np.maximum(d, SCALE_FLOOR * max(d.max(), 1e-300))
-        if lin.Ja.size:
+        if lin.H0.size:
             da = np.einsum("kaa->ka", lin.H0)
             da = da[np.isfinite(da)]
             self.scale_aux = max(self.scale_aux, float(da.max()) if da.size else 1.0)
@@ -638,17 +646,19 @@ class Solver:
         x_a = -(y + H_aa^-1 Ja^T Jp x_p). Returns (x_p (N, 3), x_a (K, A))."""
         N3 = 3 * self.problem.m * self.problem.n
         w = v[:, lin.pos]
-        if lin.Ja.size:
-            Haa = lin.H0 + mu_a * np.eye(lin.Ja.shape[2])
-            y = EN.arrow_solve(Haa, lin.JaT @ v[:, :, None])  # (K, A, 1)
-            w = w - (lin.Ja_pos @ y)[:, :, 0]
+        A = lin.JaT.shape[1]
+        if A:
+            Haa = lin.H0 + mu_a * np.eye(A)
+            JaT_pos = np.ascontiguousarray(lin.JaT[:, :, lin.pos])  # (K, A, P)
+            y = EN.arrow_solve(Haa, lin.JaT @ v[:, :, None])[:, :, 0]  # (K, A)
+            w = w - np.einsum("kap,ka->kp", JaT_pos, y)
         rhs = -np.bincount(self.dof_local.ravel(),
                            weights=np.einsum("kpj,kp->kj", lin.Jp, w).ravel(), minlength=N3)
         xp = self.sys.solve_again(rhs)
-        if not lin.Ja.size:
+        if not A:
             return xp.reshape(-1, 3), np.zeros_like(self.aux)
         jx = np.einsum("kpj,kj->kp", lin.Jp, xp[self.dof_local])
-        xa = -(y + EN.arrow_solve(Haa, lin.Ja_posT @ jx[:, :, None]))[:, :, 0]
+        xa = -(y + EN.arrow_solve(Haa, JaT_pos @ jx[:, :, None])[:, :, 0])
         return xp.reshape(-1, 3), xa
 
     # ----------------------------------------------------------------- run
@@ -717,17 +727,25 @@ class Solver:
 
 class _Linearization:
     """Residuals and Jacobians of the web energy at one state (see
-    :meth:`Solver._linearization`): r (K, R); Jp (K, P, nloc) on the P rows
-    ``pos`` that depend on positions; Ja (K, R, A); and derived from Ja its
-    transpose JaT (K, A, R), position rows Ja_pos (K, P, A) and their
-    transpose Ja_posT, and H0 = Ja^T Ja (K, A, A)."""
+    :meth:`Solver._linearization`), for K vertices with R residuals, of which
+    the P rows ``pos`` depend on positions (nloc position dofs per stencil),
+    and A auxiliaries: r (K, R); Jp (K, P, nloc); JaT (K, A, R), the
+    transposed auxiliary Jacobian; H0 = Ja^T Ja (K, A, A)."""
 
-    def __init__(self, r, Jp, pos, Ja):
-        self.r, self.Jp, self.pos, self.Ja = r, Jp, pos, Ja
-        self.JaT = np.ascontiguousarray(Ja.transpose(0, 2, 1))
-        self.Ja_pos = np.ascontiguousarray(Ja[:, pos])
-        self.Ja_posT = np.ascontiguousarray(self.JaT[:, :, pos])
-        self.H0 = self.JaT @ Ja
+    def __init__(self, K, R, pos, nloc, A):
+        self.pos = pos
+        self.r = np.empty((K, R))
+        self.Jp = np.empty((K, len(pos), nloc))
+        self.JaT = np.empty((K, A, R))
+        self.H0 = np.empty((K, A, A))
+
+    def fill(self, sl, r, Jp, Ja):
+        """Store the rows ``sl`` from r (k, R), Jp (k, R, nloc), Ja (k, R, A)."""
+        self.r[sl] = r
+        self.Jp[sl] = Jp[:, self.pos]
+        JaT = np.ascontiguousarray(Ja.transpose(0, 2, 1))  # batched matmul wants contiguous
+        self.JaT[sl] = JaT
+        self.H0[sl] = JaT @ Ja
 
 
 class _Breakdown(RuntimeError):
