@@ -9,6 +9,9 @@ Prints one JSON object (``--json``) or a table:
 * ``design_s`` and ``E_c``: a 42-row design from the paper's first curve
   (curve5.obj) for GGG, AAG and AGG with the paper's guide curve, with
   ``--tolerance`` at the issue's target (3e-7 GGG, 1e-5 AAG/AGG);
+* ``polish``: the polish of the paper's finished AAG web through the design
+  path (``--web AAG.obj --rows 42``, default weights, tolerance 1e-5): wall
+  time, iterations and E_c reached;
 * ``peak_rss_mb``: peak resident memory of this process.
 
 The paper's files are read from ``GRIDSHELL_REFERENCE_DATA`` (default
@@ -56,6 +59,13 @@ def lm_iteration_ms(P, kind, iterations=5):
     return 1e3 * float(np.median(times))
 
 
+def polish_aag():
+    """Polish of the paper's AAG web as `design --web AAG.obj --rows 42` does."""
+    t = time.perf_counter()
+    _, rep = DS.run({"kind": "AAG", "web": os.path.join(DATA, "AAG.obj"), "cols": 36, "rows": 42})
+    return {"seconds": time.perf_counter() - t, "iterations": rep["iterations"], "E_c": rep["E_c"]}
+
+
 def design(kind, guide=False):
     d = {"kind": kind, "curve": os.path.join(DATA, "curve5.obj"), "rows": 42,
          "tolerance": 3e-7 if kind == "GGG" else 1e-5}
@@ -78,6 +88,7 @@ def main(argv=None):
         out["lm_iteration_ms"][f"{kind}_42x36"] = (
             lm_iteration_ms(objio.read_web_obj(path, cols=36)[0], kind)
             if os.path.exists(path) else None)
+    out["polish"] = {"AAG_paper": polish_aag() if have else None}
     sizes = (100,) if a.quick else (100, 200)
     for s in sizes:
         out["lm_iteration_ms"][f"GGG_{s}x{s}"] = lm_iteration_ms(sphere_web(s, s), "GGG", 3)
