@@ -11,6 +11,9 @@ Prints one JSON object (``--json``) or a table:
   ``--tolerance`` at the issue's target (3e-7 GGG, 1e-5 AAG/AGG); also
   ``E_fair_per_vertex``, ``rows`` (the rows the design reached: growth stops
   early when the web's inner part intersects itself) and ``stopped``;
+* ``polish``: the polish of the paper's finished AAG web through the design
+  path (``--web AAG.obj --rows 42``, default weights, tolerance 1e-5): wall
+  time, iterations and E_c reached;
 * ``peak_rss_mb``: peak resident memory of this process.
 
 The paper's files are read from ``GRIDSHELL_REFERENCE_DATA`` (default
@@ -58,6 +61,13 @@ def lm_iteration_ms(P, kind, iterations=5):
     return 1e3 * float(np.median(times))
 
 
+def polish_aag():
+    """Polish of the paper's AAG web as `design --web AAG.obj --rows 42` does."""
+    t = time.perf_counter()
+    _, rep = DS.run({"kind": "AAG", "web": os.path.join(DATA, "AAG.obj"), "cols": 36, "rows": 42})
+    return {"seconds": time.perf_counter() - t, "iterations": rep["iterations"], "E_c": rep["E_c"]}
+
+
 def design(kind, guide=False):
     d = {"kind": kind, "curve": os.path.join(DATA, "curve5.obj"), "rows": 42,
          "tolerance": 3e-7 if kind == "GGG" else 1e-5}
@@ -81,6 +91,7 @@ def main(argv=None):
         out["lm_iteration_ms"][f"{kind}_42x36"] = (
             lm_iteration_ms(objio.read_web_obj(path, cols=36)[0], kind)
             if os.path.exists(path) else None)
+    out["polish"] = {"AAG_paper": polish_aag() if have else None}
     sizes = (100,) if a.quick else (100, 200)
     for s in sizes:
         out["lm_iteration_ms"][f"GGG_{s}x{s}"] = lm_iteration_ms(sphere_web(s, s), "GGG", 3)
