@@ -402,7 +402,10 @@ class Solver:
             rg, _ = self._guide_terms(X)
             Eg = float(np.einsum("kj,kj->", rg, rg))
         tot = Ec + El + Eg
-        return {"E_c": Ec, "E_lin": El, "E_guide": Eg, "total": tot}
+        # the web residuals stay with the state they belong to: an accepted LM
+        # trial becomes the current state, whose residuals the next
+        # iteration needs (_linearization)
+        return {"E_c": Ec, "E_lin": El, "E_guide": Eg, "total": tot, "_r": (X, aux, r)}
 
     # ---------------------------------------------------------------- step
     def _assemble(self, mu_p, mu_a):
@@ -635,36 +638,39 @@ class Solver:
         return self._record(E0, self.mu, 0.0, False)
 
     def _linearization(self):
-        """The web energy's residuals and Jacobians at the current state,
-        shared by every trial of one LM iteration (:class:`_Linearization`),
-        and the Marquardt scaling updated with their diagonal of J^T J.
-        Computed in the assembly's vertex chunks and kept only on the rows
-        that need them, so that a 200 x 200 web holds ~150 MB, not ~400."""
+        """The web energy's residuals at the current state, shared by every
+        trial of one LM iteration (:class:`_Linearization`), and the
+        Marquardt scaling updated with the diagonal of J^T J there. E_c's
+        Jacobians stay in the assembly (:mod:`solver.schur`), which keeps
+        what a second right-hand side needs; energies without auxiliaries
+        (E_angle, E_iso) keep their position Jacobians here."""
         K, A = self.aux.shape
-        chunks = getattr(self, "_chunks", None) or [(slice(0, K), None)]
-        lin = None
-        for sl, sub in chunks:
-            r, Jp, Ja = (self._residuals(self.X, self.aux[sl], sub) if sub is not None
-                         else self._residuals(self.X, self.aux))
-            if lin is None:
-                R = r.shape[1]
-                # only these rows depend on positions (all of them without auxiliaries)
-                pos = self._pos_rows if A else np.arange(R)
-                lin = _Linearization(K, R, pos, Jp[0].size // R, A)
-            lin.fill(sl, r, Jp.reshape(r.shape + (-1,)), Ja)
-        self._update_scaling(lin)
+        if self.energy == "osculating":
+            X, aux, r = self._E.get("_r", (None, None, None))
+            if X is not self.X or aux is not self.aux:
+                r = self._residuals(self.X, self.aux, jac=False)
+            lin = _Linearization(r, self._pos_rows)
+            d = np.zeros((K, 21))
+            amax = 0.0
+            for sl, sub in self._chunks:
+                d[sl], am = schur.diagonals(self.X, self.aux[sl], sub, self._plan)
+                amax = max(amax, am)
+            self._update_scaling(d, amax)
+            return lin
+        r, Jp, _ = self._residuals(self.X, self.aux)
+        lin = _Linearization(r, np.arange(r.shape[1]), Jp.reshape(r.shape + (-1,)))
+        self._update_scaling(np.einsum("kpj,kpj->kj", lin.Jp, lin.Jp), 0.0)
         return lin
 
-    def _update_scaling(self, lin):
+    def _update_scaling(self, d_loc, aux_max):
         """Marquardt scaling: per position dof the largest diagonal of J^T J
-        seen (all terms), for the auxiliaries the largest of their diagonals
-        (one value: their blocks differ little). Keeping the largest (More)
-        stops the damping from falling where the energy once was stiff; a
-        floor keeps dofs that no term stiffens (a corner without fairness)
-        invertible."""
+        seen (all terms; d_loc: the web energy's per element and local dof),
+        for the auxiliaries the largest of their diagonals (one value: their
+        blocks differ little). Keeping the largest (More) stops the damping
+        from falling where the energy once was stiff; a floor keeps dofs that
+        no term stiffens (a corner without fairness) invertible."""
         N3 = 3 * self.problem.m * self.problem.n
-        d = np.bincount(self.dof_local.ravel(),
-                        weights=np.einsum("kpj,kpj->kj", lin.Jp, lin.Jp).ravel(), minlength=N3)
+        d = np.bincount(self.dof_local.ravel(), weights=d_loc.ravel(), minlength=N3)
         d += np.repeat(self.H_lin.tocsr().diagonal(), 3)
         if self.guide_ids.size:
             _, Jg = self._guide_terms(self.X)
@@ -675,10 +681,8 @@ class Solver:
         if self.scale_pos is not None:
             d = np.maximum(self.scale_pos, d)
         self.scale_pos = np.maximum(d, SCALE_FLOOR * max(d.max(), 1e-300))
-        if lin.H0.size:
-            da = np.einsum("kaa->ka", lin.H0)
-            da = da[np.isfinite(da)]
-            self.scale_aux = max(self.scale_aux, float(da.max()) if da.size else 1.0)
+        if self.aux.shape[1] and np.isfinite(aux_max):
+            self.scale_aux = max(self.scale_aux, aux_max)
 
     def _accelerated(self, lin, dp, da, mu_a):
         """The trial step h + a/2 with Transtrum and Sethna's geodesic
@@ -709,25 +713,33 @@ class Solver:
     def _solve_again(self, v, lin, mu_a):
         """Solve the last step's damped system (J^T J + D) x = -J^T v for other
         web-energy residuals v (K, R) (zero on the linear and guide rows),
-        with the factor of the last solve and the Jacobians of ``lin`` (the
-        current state). The auxiliaries are eliminated per vertex as in the
-        step: y = H_aa^-1 Ja^T v, S x_p = -sum Jp^T (v - Ja y) (position rows),
-        x_a = -(y + H_aa^-1 Ja^T Jp x_p). Returns (x_p (N, 3), x_a (K, A))."""
+        with the factor of the last solve and the Jacobians of the last
+        assembly (the current state; ``mu_a`` is the damping it used). The
+        auxiliaries are eliminated per vertex as in the step:
+        y = H_aa^-1 Ja^T v, S x_p = -sum Jp^T (v - Ja y) (position rows),
+        x_a = -(y + H_aa^-1 Ja_p^T Jp x_p). Returns (x_p (N, 3), x_a (K, A))."""
         N3 = 3 * self.problem.m * self.problem.n
-        w = v[:, lin.pos]
-        A = lin.JaT.shape[1]
-        if A:
-            Haa = lin.H0 + mu_a * np.eye(A)
-            JaT_pos = np.ascontiguousarray(lin.JaT[:, :, lin.pos])  # (K, A, P)
-            y = EN.arrow_solve(Haa, lin.JaT @ v[:, :, None])[:, :, 0]  # (K, A)
-            w = w - np.einsum("kap,ka->kp", JaT_pos, y)
+        K, A = self.aux.shape
+        if A == 0:
+            w = v[:, lin.pos]
+            rhs = -np.bincount(self.dof_local.ravel(),
+                               weights=np.einsum("kpj,kp->kj", lin.Jp, w).ravel(), minlength=N3)
+            return self.sys.solve_again(rhs).reshape(-1, 3), np.zeros_like(self.aux)
+        Jp = self._ws.get("Jpos", (K, len(self._pos_rows), 21))
+        Z = self._ws.get("Z", (K, A, len(self._pos_rows) + 1))
+        y = np.empty((K, A))
+        w = v[:, self._pos_rows]
+        for sl, sub in self._chunks:
+            ws = self._ws_chunk[sl.start]
+            U = ws.get("U", (sl.stop - sl.start, len(self._pos_rows), 3))
+            y[sl] = schur.aux_solve(ws, self.aux[sl], schur.aux_jt(self.aux[sl], sub, self._plan,
+                                                                   U, v[sl]))
+            w[sl] -= schur.aux_jp(U, self._plan, y[sl])
         rhs = -np.bincount(self.dof_local.ravel(),
-                           weights=np.einsum("kpj,kp->kj", lin.Jp, w).ravel(), minlength=N3)
+                           weights=np.einsum("kpj,kp->kj", Jp, w).ravel(), minlength=N3)
         xp = self.sys.solve_again(rhs)
-        if not A:
-            return xp.reshape(-1, 3), np.zeros_like(self.aux)
-        jx = np.einsum("kpj,kj->kp", lin.Jp, xp[self.dof_local])
-        xa = -(y + EN.arrow_solve(Haa, JaT_pos @ jx[:, :, None])[:, :, 0])
+        jx = np.einsum("kpj,kj->kp", Jp, xp[self.dof_local])
+        xa = -(y + np.einsum("kap,kp->ka", Z[:, :, :-1], jx))
         return xp.reshape(-1, 3), xa
 
     # ----------------------------------------------------------------- run
@@ -795,26 +807,13 @@ class Solver:
 
 
 class _Linearization:
-    """Residuals and Jacobians of the web energy at one state (see
-    :meth:`Solver._linearization`), for K vertices with R residuals, of which
-    the P rows ``pos`` depend on positions (nloc position dofs per stencil),
-    and A auxiliaries: r (K, R); Jp (K, P, nloc); JaT (K, A, R), the
-    transposed auxiliary Jacobian; H0 = Ja^T Ja (K, A, A)."""
+    """What one LM iteration's trials share (see :meth:`Solver._linearization`):
+    the web energy's residuals r (K, R) at the current state, the rows ``pos``
+    that depend on positions and, for energies without auxiliaries, their
+    position Jacobians Jp (K, P, nloc)."""
 
-    def __init__(self, K, R, pos, nloc, A):
-        self.pos = pos
-        self.r = np.empty((K, R))
-        self.Jp = np.empty((K, len(pos), nloc))
-        self.JaT = np.empty((K, A, R))
-        self.H0 = np.empty((K, A, A))
-
-    def fill(self, sl, r, Jp, Ja):
-        """Store the rows ``sl`` from r (k, R), Jp (k, R, nloc), Ja (k, R, A)."""
-        self.r[sl] = r
-        self.Jp[sl] = Jp[:, self.pos]
-        JaT = np.ascontiguousarray(Ja.transpose(0, 2, 1))  # batched matmul wants contiguous
-        self.JaT[sl] = JaT
-        self.H0[sl] = JaT @ Ja
+    def __init__(self, r, pos, Jp=None):
+        self.r, self.pos, self.Jp = r, pos, Jp
 
 
 class _Breakdown(RuntimeError):

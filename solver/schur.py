@@ -80,6 +80,7 @@ class Workspace:
 
     def __init__(self):
         self._a = {}
+        self.factors = None  # the last local_blocks call's auxiliary factors
 
     def get(self, name, shape):
         a = self._a.get(name)
@@ -162,7 +163,10 @@ def local_blocks(X, aux, lay: EN.Layout, pl: Plan, mu: float, Jp, out, ws: Works
         S -= sigma[:, None, None] * _outer(b[k], b[k])
         q = np.einsum("kj,kjc->kc", n, DY[k])  # d_k^T Y_b = n^T D^-1 Y_b
         Yn -= b[k][:, :, None] * q[:, None, :]
-    zn = EN.inv3(S) @ Yn  # (K, 3, P+1)
+    Sinv = EN.inv3(S)
+    zn = Sinv @ Yn  # (K, 3, P+1)
+    # kept for second right-hand sides with the same matrix (aux_solve)
+    ws.factors = (Sinv, Dinv, d)
     Z[:, 0:3] = zn
     T = ws.get("T", (K, P, P + 1))  # Ja_p Z
     T[:, pl.on_n] = Un @ zn
@@ -180,3 +184,85 @@ def local_blocks(X, aux, lay: EN.Layout, pl: Plan, mu: float, Jp, out, ws: Works
     np.matmul(JT, t[:, :, None], out=rhs_out[:, :, None])
     np.negative(rhs_out, out=rhs_out)
     np.matmul(JT, rp[:, :, None], out=gp_out[:, :, None])
+
+
+# ---------------------------------------------------------------------------
+# second right-hand sides with the last matrix (LM geodesic acceleration)
+# ---------------------------------------------------------------------------
+
+def _aux_rows(lay: EN.Layout):
+    """Rows of the auxiliary-only residuals: |n|^2 - 1, and per geodesic
+    family |b|^2 - 1 and n . b (see energy.residuals)."""
+    G = len(lay.geo)
+    return 0, [3 + 4 * g for g in range(G)], [3 + 4 * g + 3 for g in range(G)]
+
+
+def aux_jt(aux, lay: EN.Layout, pl: Plan, U, v):
+    """Ja^T v per vertex (K, A) for residual values v (K, R); U (K, P, 3) the
+    unit vectors of the position rows (``Workspace`` "U" of the last call)."""
+    K = aux.shape[0]
+    G = len(lay.geo)
+    n = aux[:, 0:3]
+    nn_row, bb_rows, nb_rows = _aux_rows(lay)
+    vp = v[:, lay.pos_rows]
+    out = np.empty((K, 3 + 3 * G))
+    yn = 2.0 * v[:, nn_row, None] * n + np.einsum("kpj,kp->kj", U[:, pl.on_n], vp[:, pl.on_n])
+    for g in range(G):
+        b = aux[:, 3 + 3 * g:6 + 3 * g]
+        on = pl.on_b[g]
+        yn += v[:, nb_rows[g], None] * b
+        out[:, 3 + 3 * g:6 + 3 * g] = (2.0 * v[:, bb_rows[g], None] * b
+                                       + np.einsum("kpj,kp->kj", U[:, on], vp[:, on])
+                                       + v[:, nb_rows[g], None] * n)
+    out[:, 0:3] = yn
+    return out
+
+
+def aux_solve(ws: Workspace, aux, y):
+    """H_aa^-1 y (K, A) with the auxiliary blocks (and damping) of the last
+    :func:`local_blocks` call that used the workspace ``ws``."""
+    Sinv, Dinv, d = ws.factors
+    n = aux[:, 0:3]
+    G = len(Dinv)
+    Dy = [(Dinv[g] @ y[:, 3 + 3 * g:6 + 3 * g, None])[:, :, 0] for g in range(G)]
+    rn = y[:, 0:3].copy()
+    for g in range(G):
+        rn -= aux[:, 3 + 3 * g:6 + 3 * g] * np.einsum("kj,kj->k", n, Dy[g])[:, None]
+    zn = (Sinv @ rn[:, :, None])[:, :, 0]
+    out = np.empty_like(y)
+    out[:, 0:3] = zn
+    for g in range(G):
+        b = aux[:, 3 + 3 * g:6 + 3 * g]
+        out[:, 3 + 3 * g:6 + 3 * g] = Dy[g] - d[g] * np.einsum("kj,kj->k", b, zn)[:, None]
+    return out
+
+
+def aux_jp(U, pl: Plan, y):
+    """Ja_p y (K, P): each position row's unit vector dotted with its block of y (K, A)."""
+    blk = np.stack([y[:, 3 * k:3 * k + 3] for k in pl.blk], axis=1)  # (K, P, 3)
+    return np.einsum("kpj,kpj->kp", U, blk)
+
+
+def diagonals(X, aux, lay: EN.Layout, pl: Plan):
+    """Diagonal of Jc^T Jc of the web energy at (X, aux), without damping:
+    per interior vertex and stencil position dof (K, 21), and the largest
+    auxiliary diagonal entry (float; 0 for no vertices)."""
+    K = lay.K
+    E = EN.edge_units(X, lay)
+    n = aux[:, 0:3]
+    d = np.zeros((K, 7, 3))
+    auxd = [4.0 * n * n]
+    for k in range(len(lay.geo)):
+        b = aux[:, 3 + 3 * k:6 + 3 * k]
+        auxd[0] = auxd[0] + b * b
+        auxd.append(4.0 * b * b + n * n)
+    for a, key in enumerate(pl.keys):
+        u, length = E[key]
+        blk = pl.blk[a]
+        v = n if blk == 0 else aux[:, 3 * blk:3 * blk + 3]
+        g = (v - np.einsum("kj,kj->k", v, u)[:, None] * u) / length[:, None]
+        d[:, pl.plus[a]] += g * g
+        d[:, pl.minus[a]] += g * g
+        auxd[blk] = auxd[blk] + u * u
+    amax = max((float(a.max()) for a in auxd if a.size), default=0.0)
+    return d.reshape(K, 21), amax

@@ -80,3 +80,34 @@ def test_solver_steps_do_not_depend_on_the_chunking(monkeypatch):
             s.step()
         steps.append(s.X.copy())
     np.testing.assert_allclose(steps[1], steps[0], rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("kind", ["GGG", "AGG", "AAG"])
+def test_second_right_hand_sides_and_diagonals_match_the_dense_blocks(kind):
+    """aux_jt, aux_solve (with the last call's factors), aux_jp and the
+    diagonals against the dense auxiliary Jacobian and a dense solve."""
+    P = web_of(kind)
+    rng = np.random.default_rng(8)
+    X = P.reshape(-1, 3) + rng.normal(scale=3e-3, size=(P.shape[0] * P.shape[1], 3))
+    lay = EN.layout(kind, *P.shape[:2])
+    aux = EN.init_aux(X, lay) + rng.normal(scale=0.05, size=(lay.K, lay.n_aux))
+    pl = schur.plan(lay)
+    K, A, Pn, mu = lay.K, lay.n_aux, pl.blk.size, 1e-4
+    ws = schur.Workspace()
+    out = (np.empty((K, 21, 21)), np.empty((K, 21)), np.empty((K, 21)), np.empty((K, A)),
+           np.empty((K, A, Pn + 1)))
+    schur.local_blocks(X, aux, lay, pl, mu, np.zeros((K, Pn, 7, 3)), out, ws)
+    r, Jp, Ja = EN.residuals(X, aux, lay)
+    v = rng.normal(size=r.shape)
+    U = ws.get("U", (K, Pn, 3))
+    y0 = schur.aux_jt(aux, lay, pl, U, v)
+    np.testing.assert_allclose(y0, np.einsum("kra,kr->ka", Ja, v), rtol=1e-12, atol=1e-12)
+    H = np.einsum("kra,krb->kab", Ja, Ja) + mu * np.eye(A)
+    np.testing.assert_allclose(schur.aux_solve(ws, aux, y0), np.linalg.solve(H, y0[:, :, None])[:, :, 0],
+                               rtol=1e-9, atol=1e-9 * np.abs(y0).max())
+    np.testing.assert_allclose(schur.aux_jp(U, pl, y0),
+                               np.einsum("kpa,ka->kp", Ja[:, lay.pos_rows], y0), rtol=1e-12, atol=1e-12)
+    d, amax = schur.diagonals(X, aux, lay, pl)
+    np.testing.assert_allclose(d, np.einsum("krj,krj->kj", Jp.reshape(K, -1, 21), Jp.reshape(K, -1, 21)),
+                               rtol=1e-12, atol=1e-12)
+    assert amax == pytest.approx(np.einsum("kra,kra->ka", Ja, Ja).max(), rel=1e-12)
