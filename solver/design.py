@@ -247,7 +247,7 @@ def polish(session: WebSession, log=None):
     λ_appro and λ_guide (x 0.1) between rounds where the user did not set
     them, as the paper does, until E_c <= tolerance. Yields iteration records."""
     st = session.settings
-    w = OPT.Weights(**vars(st.weights))
+    w = st.final_weights = OPT.Weights(**vars(st.weights))  # what the last round used
     for rnd in range(POLISH_ROUNDS + 1):
         for rec in session.optimize_steps(st.iterations, rule=None, weights=w):
             yield rec
@@ -262,7 +262,6 @@ def polish(session: WebSession, log=None):
             return
         if log:
             log(f"polish: lowered λ_appro to {w.appro:g}, λ_guide to {w.guide:g}")
-    st.final_weights = w
 
 
 def run(design: dict, log=None):
@@ -297,6 +296,8 @@ def run(design: dict, log=None):
                     "optimization": s.seconds["optimization"],
                     "total": time.perf_counter() - t0},
         "weights": s.settings.weights.as_dict(),
+        # the weights of the last polish round (λ_appro, λ_guide lowered)
+        "final_weights": getattr(s.settings, "final_weights", s.settings.weights).as_dict(),
         "history": s.history,
         "design": {k: (f"<array {'x'.join(map(str, v.shape))}>" if isinstance(v, np.ndarray) else v)
                    for k, v in d.items() if k not in ("quiet",)},

@@ -348,3 +348,20 @@ def test_design_takes_a_web_in_the_mirrored_orientation():
     assert rep["diagonal"] == "mirrored"
     assert EN.evaluate(s.P, "AAG", "auto").diagonal == "main"
     np.testing.assert_allclose(s.P[0], P[0], atol=0.05 * W.reference_length(P[0]))
+
+
+def test_report_gives_the_weights_of_the_last_polish_round():
+    """The polish lowers λ_appro (x 0.1 per round, 3 rounds at most) when the
+    user did not set it; ``final_weights`` says what the last round used,
+    ``weights`` what the design started with. A given λ_appro stays."""
+    from tests import analytic as an
+
+    P = an.cylinder_ggg(8, 9, h=0.1)
+    P = P + np.random.default_rng(3).normal(scale=1e-3, size=P.shape)
+    _, rep = DS.run({"kind": "GGG", "web": P, "rows": 8, "tolerance": 0, "iterations": 2})
+    assert rep["weights"]["lambda_appro"] == 1.0
+    assert rep["final_weights"]["lambda_appro"] == pytest.approx(1e-3)
+    assert rep["final_weights"]["lambda_fair"] == 1e-4
+    _, rep = DS.run({"kind": "GGG", "web": P, "rows": 8, "tolerance": 0, "iterations": 2,
+                     "lambda-appro": 0.5})
+    assert rep["final_weights"]["lambda_appro"] == 0.5
