@@ -489,6 +489,7 @@ class Solver:
         dp = self.sys.solve(data, rhs)
         jdp = np.einsum("kpj,kj->kp", Jp, dp[self.dof_local])
         da = -Z[:, :, -1] - np.einsum("kap,kp->ka", Z[:, :, :-1], jdp)
+        self._jdp = jdp  # Jp dp: the position part of J h (the LM acceleration)
         t2 = time.perf_counter()
         self.timing["assembly"] += t1 - t0
         self.timing["solve"] += t2 - t1
@@ -690,7 +691,7 @@ class Solver:
         2012): the second-order correction that keeps a step along a curved
         valley of the energy. a solves the step's damped system with J^T r''
         on the right, r'' the second directional derivative of the residuals
-        along h (central differences; the linear and guide terms have none).
+        along h (finite difference; the linear and guide terms have none).
 
         Returns (positions (N, 3), auxiliaries (K, A)), or None when
         2 |a| / |h| > ACCEL_ALPHA (the step reaches beyond its second-order
@@ -698,9 +699,10 @@ class Solver:
         if not self.accelerate:
             return dp, da
         t = ACCEL_FD
+        # one-sided (Transtrum and Sethna's form): one residual evaluation,
+        # J h from the step's own back substitution
         rp = self._residuals(self.X + t * dp, self.aux + t * da, jac=False)
-        rm = self._residuals(self.X - t * dp, self.aux - t * da, jac=False)
-        v = (rp - 2 * lin.r + rm) / t ** 2  # (K, R)
+        v = (2.0 / t) * ((rp - lin.r) / t - self._jac_vec(lin, dp, da))  # (K, R)
         if not np.all(np.isfinite(v)):
             return None
         ap, aa = self._solve_again(v, lin, mu_a)
@@ -709,6 +711,18 @@ class Solver:
         if not np.isfinite(size_a) or 2 * size_a > ACCEL_ALPHA * size_h:
             return None
         return dp + 0.5 * ap, da + 0.5 * aa
+
+    def _jac_vec(self, lin, dp, da):
+        """J h (K, R) of the web residuals at the current state for the step
+        (dp (N, 3), da (K, A)) just solved."""
+        if self.aux.shape[1] == 0:
+            return np.einsum("kpj,kj->kp", lin.Jp, dp.reshape(-1)[self.dof_local])
+        K, Pn = self.aux.shape[0], len(self._pos_rows)
+        out = np.empty((K, self.lay.n_res))
+        for sl, sub in self._chunks:
+            U = self._ws_chunk[sl.start].get("U", (sl.stop - sl.start, Pn, 3))
+            out[sl] = schur.jac_vec(self.aux[sl], sub, self._plan, U, self._jdp[sl], da[sl])
+        return out
 
     def _solve_again(self, v, lin, mu_a):
         """Solve the last step's damped system (J^T J + D) x = -J^T v for other

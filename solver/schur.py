@@ -243,6 +243,23 @@ def aux_jp(U, pl: Plan, y):
     return np.einsum("kpj,kpj->kp", U, blk)
 
 
+def jac_vec(aux, lay: EN.Layout, pl: Plan, U, jdp, da):
+    """J h (K, R) of the web residuals for a step h = (dp, da): ``jdp`` (K, P)
+    the position part Jp dp of the position rows (the step's back
+    substitution has it), da (K, A) the auxiliary step."""
+    K = aux.shape[0]
+    n, dn = aux[:, 0:3], da[:, 0:3]
+    out = np.empty((K, lay.n_res))
+    out[:, lay.pos_rows] = jdp + aux_jp(U, pl, da)
+    nn_row, bb_rows, nb_rows = _aux_rows(lay)
+    out[:, nn_row] = 2.0 * np.einsum("kj,kj->k", n, dn)
+    for g in range(len(lay.geo)):
+        b, db = aux[:, 3 + 3 * g:6 + 3 * g], da[:, 3 + 3 * g:6 + 3 * g]
+        out[:, bb_rows[g]] = 2.0 * np.einsum("kj,kj->k", b, db)
+        out[:, nb_rows[g]] = np.einsum("kj,kj->k", b, dn) + np.einsum("kj,kj->k", n, db)
+    return out
+
+
 def diagonals(X, aux, lay: EN.Layout, pl: Plan):
     """Diagonal of Jc^T Jc of the web energy at (X, aux), without damping:
     per interior vertex and stencil position dof (K, 21), and the largest

@@ -111,3 +111,26 @@ def test_second_right_hand_sides_and_diagonals_match_the_dense_blocks(kind):
     np.testing.assert_allclose(d, np.einsum("krj,krj->kj", Jp.reshape(K, -1, 21), Jp.reshape(K, -1, 21)),
                                rtol=1e-12, atol=1e-12)
     assert amax == pytest.approx(np.einsum("kra,kra->ka", Ja, Ja).max(), rel=1e-12)
+
+
+@pytest.mark.parametrize("kind", ["GGG", "AGG", "AAG"])
+def test_jacobian_vector_product_matches_the_dense_jacobian(kind):
+    P = web_of(kind)
+    rng = np.random.default_rng(9)
+    X = P.reshape(-1, 3) + rng.normal(scale=3e-3, size=(P.shape[0] * P.shape[1], 3))
+    lay = EN.layout(kind, *P.shape[:2])
+    aux = EN.init_aux(X, lay) + rng.normal(scale=0.05, size=(lay.K, lay.n_aux))
+    pl = schur.plan(lay)
+    K, A, Pn = lay.K, lay.n_aux, pl.blk.size
+    ws = schur.Workspace()
+    Jbuf = np.zeros((K, Pn, 7, 3))
+    out = (np.empty((K, 21, 21)), np.empty((K, 21)), np.empty((K, 21)), np.empty((K, A)),
+           np.empty((K, A, Pn + 1)))
+    schur.local_blocks(X, aux, lay, pl, 0.0, Jbuf, out, ws)
+    dX = rng.normal(size=X.shape)
+    da = rng.normal(size=aux.shape)
+    jdp = np.einsum("kpj,kj->kp", Jbuf.reshape(K, Pn, 21), dX[lay.S].reshape(K, 21))
+    got = schur.jac_vec(aux, lay, pl, ws.get("U", (K, Pn, 3)), jdp, da)
+    _, Jp, Ja = EN.residuals(X, aux, lay)
+    want = np.einsum("krsj,ksj->kr", Jp, dX[lay.S]) + np.einsum("kra,ka->kr", Ja, da)
+    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12 * np.abs(want).max())
