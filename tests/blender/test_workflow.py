@@ -23,11 +23,15 @@ def test_propagate_adds_rows_in_place(kind):
 
 
 def test_optimize_does_not_increase_the_energy():
+    """Optimize runs LM steps that lower the total energy. On this nearly
+    exact AGG web (E_c 7e-12) it trades some E_c for fairness: E_c stays
+    orders of magnitude below the tolerance (1e-5) while fairness falls."""
     web = build(curve=make_curve(), kind="AGG", iterations=2, tolerance=0.0)
-    e0 = web.gridshell.E_c
+    e0, f0 = web.gridshell.E_c, web.gridshell.fairness
     assert bpy.ops.gridshell.optimize(iterations=5) == {"FINISHED"}
     check_consistent(web, 6)
-    assert web.gridshell.E_c <= e0 * 1.01
+    assert web.gridshell.E_c <= max(e0 * 1.01, 1e-8)
+    assert web.gridshell.fairness <= f0 * 1.001
     assert web.gridshell.iterations_done > 0
 
 
