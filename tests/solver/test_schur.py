@@ -19,6 +19,28 @@ def web_of(kind):
     return an.catenoid_aag(7, 8)
 
 
+def state(kind, seed):
+    """A perturbed exact web of ``kind``: positions X (N, 3), its layout, plan
+    and perturbed auxiliaries."""
+    P = web_of(kind)
+    rng = np.random.default_rng(seed)
+    X = P.reshape(-1, 3) + rng.normal(scale=3e-3, size=(P.shape[0] * P.shape[1], 3))
+    lay = EN.layout(kind, *P.shape[:2])
+    aux = EN.init_aux(X, lay) + rng.normal(scale=0.05, size=(lay.K, lay.n_aux))
+    return X, lay, schur.plan(lay), aux, rng
+
+
+def blocks(X, aux, lay, pl, mu, ws=None):
+    """One local_blocks call: (outputs, Jp buffer, workspace)."""
+    K, A, Pn = lay.K, lay.n_aux, pl.blk.size
+    ws = ws or schur.Workspace()
+    Jp = np.zeros((K, Pn, 7, 3))
+    out = (np.empty((K, 21, 21)), np.empty((K, 21)), np.empty((K, 21)), np.empty((K, A)),
+           np.empty((K, A, Pn + 1)))
+    schur.local_blocks(X, aux, lay, pl, mu, Jp, out, ws)
+    return out, Jp, ws
+
+
 def dense_blocks(X, aux, lay, mu):
     """M, rhs, gp, ga, Z per vertex from the full Jacobians and a dense solve."""
     r, Jp, Ja = EN.residuals(X, aux, lay)
@@ -41,21 +63,15 @@ def dense_blocks(X, aux, lay, mu):
 @pytest.mark.parametrize("kind", ["GGG", "AGG", "AAG"])
 @pytest.mark.parametrize("mu", [0.0, 1e-3])
 def test_local_blocks_match_the_dense_elimination(kind, mu):
-    P = web_of(kind)
-    rng = np.random.default_rng(5)
-    X = P.reshape(-1, 3) + rng.normal(scale=3e-3, size=(P.shape[0] * P.shape[1], 3))
-    lay = EN.layout(kind, *P.shape[:2])
-    aux = EN.init_aux(X, lay) + rng.normal(scale=0.05, size=(lay.K, lay.n_aux))
-    pl = schur.plan(lay)
+    X, lay, pl, aux, _ = state(kind, 5)
     assert list(pl.keys[:2]) == ["cV", "cU"] and pl.blk.size == lay.pos_rows.size
+    # twice, with different states and the same buffers: reused buffers must
+    # not keep stale values
+    _, Jp, ws = blocks(X + 0.01, aux * 1.1, lay, pl, mu)
     K, A, Pn = lay.K, lay.n_aux, pl.blk.size
-    Jp = np.zeros((K, Pn, 7, 3))
-    ws = schur.Workspace()
     out = (np.empty((K, 21, 21)), np.empty((K, 21)), np.empty((K, 21)), np.empty((K, A)),
            np.empty((K, A, Pn + 1)))
-    # twice, with different states: reused buffers must not keep stale values
-    for X_, aux_ in ((X + 0.01, aux * 1.1), (X, aux)):
-        schur.local_blocks(X_, aux_, lay, pl, mu, Jp, out, ws)
+    schur.local_blocks(X, aux, lay, pl, mu, Jp, out, ws)
     ref = dense_blocks(X, aux, lay, mu)
     for name, got, want in zip(("M", "rhs", "gp", "ga", "Z"), out, ref):
         scale = np.abs(want).max()
@@ -86,17 +102,9 @@ def test_solver_steps_do_not_depend_on_the_chunking(monkeypatch):
 def test_second_right_hand_sides_and_diagonals_match_the_dense_blocks(kind):
     """aux_jt, aux_solve (with the last call's factors), aux_jp and the
     diagonals against the dense auxiliary Jacobian and a dense solve."""
-    P = web_of(kind)
-    rng = np.random.default_rng(8)
-    X = P.reshape(-1, 3) + rng.normal(scale=3e-3, size=(P.shape[0] * P.shape[1], 3))
-    lay = EN.layout(kind, *P.shape[:2])
-    aux = EN.init_aux(X, lay) + rng.normal(scale=0.05, size=(lay.K, lay.n_aux))
-    pl = schur.plan(lay)
+    X, lay, pl, aux, rng = state(kind, 8)
     K, A, Pn, mu = lay.K, lay.n_aux, pl.blk.size, 1e-4
-    ws = schur.Workspace()
-    out = (np.empty((K, 21, 21)), np.empty((K, 21)), np.empty((K, 21)), np.empty((K, A)),
-           np.empty((K, A, Pn + 1)))
-    schur.local_blocks(X, aux, lay, pl, mu, np.zeros((K, Pn, 7, 3)), out, ws)
+    _, _, ws = blocks(X, aux, lay, pl, mu)
     r, Jp, Ja = EN.residuals(X, aux, lay)
     v = rng.normal(size=r.shape)
     U = ws.get("U", (K, Pn, 3))
@@ -115,18 +123,9 @@ def test_second_right_hand_sides_and_diagonals_match_the_dense_blocks(kind):
 
 @pytest.mark.parametrize("kind", ["GGG", "AGG", "AAG"])
 def test_jacobian_vector_product_matches_the_dense_jacobian(kind):
-    P = web_of(kind)
-    rng = np.random.default_rng(9)
-    X = P.reshape(-1, 3) + rng.normal(scale=3e-3, size=(P.shape[0] * P.shape[1], 3))
-    lay = EN.layout(kind, *P.shape[:2])
-    aux = EN.init_aux(X, lay) + rng.normal(scale=0.05, size=(lay.K, lay.n_aux))
-    pl = schur.plan(lay)
-    K, A, Pn = lay.K, lay.n_aux, pl.blk.size
-    ws = schur.Workspace()
-    Jbuf = np.zeros((K, Pn, 7, 3))
-    out = (np.empty((K, 21, 21)), np.empty((K, 21)), np.empty((K, 21)), np.empty((K, A)),
-           np.empty((K, A, Pn + 1)))
-    schur.local_blocks(X, aux, lay, pl, 0.0, Jbuf, out, ws)
+    X, lay, pl, aux, rng = state(kind, 9)
+    K, Pn = lay.K, pl.blk.size
+    _, Jbuf, ws = blocks(X, aux, lay, pl, 0.0)
     dX = rng.normal(size=X.shape)
     da = rng.normal(size=aux.shape)
     jdp = np.einsum("kpj,kj->kp", Jbuf.reshape(K, Pn, 21), dX[lay.S].reshape(K, 21))
