@@ -64,6 +64,14 @@ GN_MU_AUX = 1e-6
 #: side by side with 'gn' in bench/growth_rules.py; not a command-line choice).
 RULES = ("gn", "lm", "lmcap")
 
+#: LM geodesic acceleration: difference step along h for the second
+#: directional derivative of the residuals, and the largest 2 |a| / |h| that
+#: is accepted (Transtrum and Sethna's 0.1 and 0.75).
+ACCEL_FD = 0.1
+ACCEL_ALPHA = 0.75
+#: LM Marquardt scaling: floor of a position dof's scale, relative to the largest.
+SCALE_FLOOR = 1e-6
+
 
 def scatter_matrix(idx: np.ndarray, size: int):
     """The fixed sparse map from per-element local blocks to system storage.
@@ -79,14 +87,6 @@ def scatter_matrix(idx: np.ndarray, size: int):
     T = sp.csr_matrix((np.ones(keep.size), (flat[keep], keep)), shape=(size + 1, flat.size))
     T.sum_duplicates()
     return T
-
-#: LM geodesic acceleration: difference step along h for the second
-#: directional derivative of the residuals, and the largest 2 |a| / |h| that
-#: is accepted (Transtrum and Sethna's 0.1 and 0.75).
-ACCEL_FD = 0.1
-ACCEL_ALPHA = 0.75
-#: LM Marquardt scaling: floor of a position dof's scale, relative to the largest.
-SCALE_FLOOR = 1e-6
 
 
 @dataclass
