@@ -288,6 +288,7 @@ class Solver:
         self.Y_lin = np.concatenate(Y)
         self.sw_lin = np.sqrt(np.concatenate(wts))
         self.H_lin = (A.T @ sp.diags(self.sw_lin ** 2) @ A).tocoo()
+        self._H_lin_diag = np.repeat(self.H_lin.tocsr().diagonal(), 3)  # per dof (LM scaling)
         if pb.guide is not None:
             self.guide_pts = self._to_internal(pb.guide.points)
             self.guide_ids = np.arange(1, m) * n + pb.guide.column
@@ -672,7 +673,7 @@ class Solver:
         no term stiffens (a corner without fairness) invertible."""
         N3 = 3 * self.problem.m * self.problem.n
         d = np.bincount(self.dof_local.ravel(), weights=d_loc.ravel(), minlength=N3)
-        d += np.repeat(self.H_lin.tocsr().diagonal(), 3)
+        d += self._H_lin_diag
         if self.guide_ids.size:
             _, Jg = self._guide_terms(self.X)
             d[(3 * self.guide_ids[:, None] + np.arange(3)).ravel()] += np.einsum(
