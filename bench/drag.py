@@ -12,7 +12,9 @@ Prints one JSON object (``--json``) or a table:
   the solver is built once at the press (not timed);
 * ``iso_speedup``: per-iteration time of the full GGG energy divided by that
   of the isometric energy (Eq. 24, :mod:`solver.iso`) on the same 42 x 36 web
-  with the same solver infrastructure (same drag, same back end).
+  with the same solver infrastructure (same drag, same back end);
+* ``iteration_parts_ms``: for both energies, the mean ``assembly`` and
+  ``solve`` (factorization and triangular solves) time of one iteration.
 
 Solver only, no ``bpy``. Timing is single-threaded BLAS
 (``OPENBLAS_NUM_THREADS=1`` is set here unless already set).
@@ -95,9 +97,15 @@ def main(argv=None):
         out["drag_update_ms"][key] = round(1e3 * float(np.median(t)), 3)
         info[key] = src
     P = webs["42x36"][0]
-    full, _ = drag_times(P, a.moves)
-    iso, _ = drag_times(P, a.moves, isometric=True)
+    full, df = drag_times(P, a.moves)
+    iso, di = drag_times(P, a.moves, isometric=True)
     out["iso_speedup"] = round(float(np.median(full) / np.median(iso)), 3)
+    # where an iteration's time goes (means over the drag): the energy's own
+    # assembly and the shared factorization + solve
+    out["iteration_parts_ms"] = {
+        name: {part: round(1e3 * d.solver.timing[part] / max(d.solver.nit, 1), 3)
+               for part in ("assembly", "solve")}
+        for name, d in (("full", df), ("iso", di))}
     if a.json:
         print(json.dumps(out))
         return 0

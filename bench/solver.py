@@ -6,6 +6,9 @@ Prints one JSON object (``--json``) or a table:
   elimination, factorization, solve, energy) on the paper's GGG and AAG webs
   (42 x 36) and on synthetic GGG webs of 100 x 100 and 200 x 200 vertices
   (a triangular lattice centrally projected onto a sphere: great circles);
+* ``lm_iteration_parts_ms``: for the 42 x 36 webs, the medians of the
+  iteration's parts: ``assembly``, ``solve`` (factorization, triangular
+  solves, back substitution) and ``other`` (LM scaling, acceleration, energy);
 * ``design_s`` and ``E_c``: a 42-row design from the paper's first curve
   (curve5.obj) for GGG, AAG and AGG with the paper's guide curve, with
   ``--tolerance`` at the issue's target (3e-7 GGG, 1e-5 AAG/AGG); also
@@ -48,16 +51,28 @@ def sphere_web(m, n, h=None):
     return X / np.linalg.norm(X, axis=-1, keepdims=True)
 
 
-def lm_iteration_ms(P, kind, iterations=5):
+def lm_iteration_ms(P, kind, iterations=5, parts=None):
+    """Median wall time (ms) of one LM iteration; if ``parts`` (a dict) is
+    given, it receives the medians of the iteration's parts: ``assembly``
+    (per-vertex blocks, scatter, linear terms), ``solve`` (factorization,
+    triangular solves, back substitution) and ``other`` (the LM's scaling,
+    geodesic acceleration, energy and record)."""
     m, n, _ = P.shape
     pb = OPT.Problem(kind, m, n, W.reference_length(P[0]), appro_ids=np.arange(n),
                      appro_pos=P[0].copy())
     s = OPT.Solver(pb, P, rule="lm")
-    times = []
+    times, asm, sol = [], [], []
     for _ in range(iterations):
+        a0, s0 = s.timing["assembly"], s.timing["solve"]
         t = time.perf_counter()
         s.step()
         times.append(time.perf_counter() - t)
+        asm.append(s.timing["assembly"] - a0)
+        sol.append(s.timing["solve"] - s0)
+    if parts is not None:
+        med = lambda v: round(1e3 * float(np.median(v)), 2)  # noqa: E731
+        parts.update(assembly=med(asm), solve=med(sol),
+                     other=med(np.array(times) - np.array(asm) - np.array(sol)))
     return 1e3 * float(np.median(times))
 
 
@@ -84,12 +99,13 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="skip the 200 x 200 web and the designs")
     a = ap.parse_args(argv)
     have = os.path.exists(os.path.join(DATA, "curve5.obj"))
-    out = {"lm_iteration_ms": {}, "design_s": {}, "E_c": {}, "E_fair_per_vertex": {},
-           "rows": {}, "stopped": {}}
+    out = {"lm_iteration_ms": {}, "lm_iteration_parts_ms": {}, "design_s": {}, "E_c": {},
+           "E_fair_per_vertex": {}, "rows": {}, "stopped": {}}
     for kind in ("GGG", "AAG"):
         path = os.path.join(DATA, f"{kind}.obj")
+        parts = out["lm_iteration_parts_ms"][f"{kind}_42x36"] = {}
         out["lm_iteration_ms"][f"{kind}_42x36"] = (
-            lm_iteration_ms(objio.read_web_obj(path, cols=36)[0], kind)
+            lm_iteration_ms(objio.read_web_obj(path, cols=36)[0], kind, parts=parts)
             if os.path.exists(path) else None)
     out["polish"] = {"AAG_paper": polish_aag() if have else None}
     sizes = (100,) if a.quick else (100, 200)
