@@ -262,6 +262,7 @@ class Solver:
             Y.append(np.zeros((i.size, 3)))
             wts.append(np.full(i.size, self.w_fair))
             nrow += i.size
+        self._n_fair = nrow  # the fairness rows come first (E_fair per vertex, _energy)
         for ids, pos, w in ((pb.appro_ids, pb.appro_pos, self.w_appro),
                             (pb.target_ids, pb.target_pos, self.w_target)):
             ids = np.asarray(ids, int)
@@ -396,7 +397,10 @@ class Solver:
         """Energy parts at (X, aux): E_c (or E_angle), weighted E_fair etc., total."""
         r = self._residuals(X, aux, jac=False)
         Ec = float(np.einsum("kr,kr->", r, r))
-        rl = (self.A_lin @ X - self.Y_lin) * self.sw_lin[:, None]
+        rl = self.A_lin @ X - self.Y_lin
+        fair = rl[:self._n_fair]  # unweighted second differences (targets 0), internal units
+        fair = float(np.einsum("kj,kj->", fair, fair)) * self.L ** 2 / (self.problem.m * self.problem.n)
+        rl *= self.sw_lin[:, None]
         El = float(np.einsum("kj,kj->", rl, rl))
         Eg = 0.0
         if self.guide_ids.size:
@@ -406,7 +410,8 @@ class Solver:
         # the web residuals stay with the state they belong to: an accepted LM
         # trial becomes the current state, whose residuals the next
         # iteration needs (_linearization)
-        return {"E_c": Ec, "E_lin": El, "E_guide": Eg, "total": tot, "_r": (X, aux, r)}
+        return {"E_c": Ec, "E_lin": El, "E_guide": Eg, "total": tot, "E_fair_per_vertex": fair,
+                "_r": (X, aux, r)}
 
     # ---------------------------------------------------------------- step
     def _assemble(self, mu_p, mu_a):
@@ -498,8 +503,7 @@ class Solver:
 
     def _record(self, E, mu, step, accepted):
         rec = {"iteration": self.nit, "E_c": E["E_c"], "E_total": E["total"],
-               "E_fair_per_vertex": EN.fairness_per_vertex(
-                   self._to_input(self.X).reshape(self.problem.m, self.problem.n, 3)),
+               "E_fair_per_vertex": E["E_fair_per_vertex"],
                "damping": float(mu), "step": float(step), "accepted": bool(accepted)}
         self.history.append(rec)
         return rec

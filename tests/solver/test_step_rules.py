@@ -57,3 +57,19 @@ def test_unknown_rule_is_refused():
     pb, Q = start("GGG")
     with pytest.raises(ValueError, match="lmcap"):
         OPT.Solver(pb, Q, rule="newton")
+
+
+@pytest.mark.parametrize("rule", ["gn", "lm", "lmcap"])
+def test_history_fairness_is_the_webs_fairness(rule):
+    """Each record's E_fair_per_vertex (from the energy's own fairness rows)
+    equals energy.fairness_per_vertex of the web at that iteration, in input
+    units, whatever the scale and offset of the input."""
+    pb, Q = start("AAG", amp=0.002)
+    Q = 7.0 * Q + np.array([1.0, -2.0, 3.0])
+    pb.appro_pos = Q[0].copy()
+    pb.L = W.reference_length(Q[0])
+    s = OPT.Solver(pb, Q, rule=rule)
+    for _ in range(3):
+        rec = s.step()
+        P = s._to_input(s.X).reshape(Q.shape)
+        assert rec["E_fair_per_vertex"] == pytest.approx(EN.fairness_per_vertex(P), rel=1e-10)
