@@ -646,7 +646,8 @@ class Solver:
     def _linearization(self):
         """The web energy's residuals at the current state, shared by every
         trial of one LM iteration (:class:`_Linearization`), and the
-        Marquardt scaling updated with the diagonal of J^T J there. E_c's
+        Marquardt scaling updated with the diagonal of J^T J (for E_c: at the
+        current state in the first iteration, then at the last assembly's). E_c's
         Jacobians stay in the assembly (:mod:`solver.schur`), which keeps
         what a second right-hand side needs; energies without auxiliaries
         (E_angle, E_iso) keep their position Jacobians here."""
@@ -656,11 +657,19 @@ class Solver:
             if X is not self.X or aux is not self.aux:
                 r = self._residuals(self.X, self.aux, jac=False)
             lin = _Linearization(r, self._pos_rows)
-            d = np.zeros((K, 21))
-            amax = 0.0
-            for sl, sub in self._chunks:
-                d[sl], am = schur.diagonals(self.X, self.aux[sl], sub, self._plan)
-                amax = max(amax, am)
+            if self.scale_pos is None:  # the first iteration: this state's diagonals
+                d = np.zeros((K, 21))
+                amax = 0.0
+                for sl, sub in self._chunks:
+                    d[sl], am = schur.diagonals(self.X, self.aux[sl], sub, self._plan)
+                    amax = max(amax, am)
+            else:
+                # later: those of the last assembly (the state one iteration
+                # back), which it computed anyway; a running maximum lags
+                # little, and a separate pass cost ~1.5 ms an iteration
+                Jp = self._ws.get("Jpos", (K, len(self._pos_rows), 21))
+                d = np.einsum("kpj,kpj->kj", Jp, Jp)
+                amax = max(self._ws_chunk[sl.start].aux_diag_max for sl, _ in self._chunks)
             self._update_scaling(d, amax)
             return lin
         r, Jp, _ = self._residuals(self.X, self.aux)

@@ -81,6 +81,7 @@ class Workspace:
     def __init__(self):
         self._a = {}
         self.factors = None  # the last local_blocks call's auxiliary factors
+        self.aux_diag_max = 0.0  # and its largest undamped auxiliary diagonal
 
     def get(self, name, shape):
         a = self._a.get(name)
@@ -97,6 +98,9 @@ def local_blocks(X, aux, lay: EN.Layout, pl: Plan, mu: float, Jp, out, ws: Works
     residuals, written in place (only its nonzero entries: a buffer that
     starts zeroed can be reused for every call with the same layout);
     ws: scratch :class:`Workspace`.
+
+    Keeps in ``ws`` what a second right-hand side needs (``factors``, "U")
+    and the largest undamped auxiliary diagonal (``aux_diag_max``).
 
     Writes into ``out`` = (M (K, 21, 21), rhs (K, 21), gp (K, 21), ga (K, A),
     Z (K, A, P+1)): M and rhs = -Jp^T (rp - Ja_p Z_g) the vertex's share of the reduced
@@ -135,6 +139,7 @@ def local_blocks(X, aux, lay: EN.Layout, pl: Plan, mu: float, Jp, out, ws: Works
     Yn = np.zeros((K, 3, P + 1))
     Yn[:, :, pl.on_n] = UnT
     Dinv, DY, d, Ub = [], [], [], []
+    diag = []  # the undamped auxiliary diagonals (the LM's Marquardt scaling)
     for k in range(G):
         bk, on = b[k], pl.on_b[k]
         Uk = U[:, on]  # (K, 2, 3)
@@ -144,6 +149,7 @@ def local_blocks(X, aux, lay: EN.Layout, pl: Plan, mu: float, Jp, out, ws: Works
         Hnn += _outer(bk, bk)
         g_n += r_nb[:, None] * bk
         Hbb = 4.0 * _outer(bk, bk) + UkT @ Uk + nn + mu * eye
+        diag.append(np.einsum("kii->ki", Hbb))
         gb = 2.0 * r_bb[:, None] * bk + (UkT @ rp[:, on, None])[:, :, 0] + r_nb[:, None] * n
         ga[:, 3 + 3 * k:6 + 3 * k] = gb
         Yb = np.zeros((K, 3, P + 1))
@@ -156,6 +162,10 @@ def local_blocks(X, aux, lay: EN.Layout, pl: Plan, mu: float, Jp, out, ws: Works
         Ub.append(Uk)
     ga[:, 0:3] = g_n
     Yn[:, :, P] = g_n
+    diag.append(np.einsum("kii->ki", Hnn))
+    ad = np.concatenate(diag, axis=1) - mu
+    ad = ad[np.isfinite(ad)]
+    ws.aux_diag_max = float(ad.max()) if ad.size else 0.0
     # eliminate the binormals: rank-one updates of the normal's block
     S = Hnn
     for k in range(G):

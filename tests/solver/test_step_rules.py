@@ -73,3 +73,25 @@ def test_history_fairness_is_the_webs_fairness(rule):
         rec = s.step()
         P = s._to_input(s.X).reshape(Q.shape)
         assert rec["E_fair_per_vertex"] == pytest.approx(EN.fairness_per_vertex(P), rel=1e-10)
+
+
+def test_lm_scaling_is_the_running_maximum_of_the_diagonals():
+    """The LM's Marquardt scaling per position dof is the largest diagonal
+    of J^T J over the states it assembled at (the first iteration's own
+    state, then each iteration's previous one), linear terms included."""
+    from solver import schur
+
+    pb, Q = start("GGG", amp=0.004, seed=2)
+    s = OPT.Solver(pb, Q, rule="lm")
+    states = []
+    for _ in range(4):
+        states.append((s.X.copy(), s.aux.copy()))
+        rec = s.step()
+        assert rec["accepted"]  # one assembly per iteration, at the state before it
+    N3 = 3 * pb.m * pb.n
+    seen = {0, 1, 2}  # iteration 1 uses state 0; iteration k > 1 the state k - 2
+    want = np.max([np.bincount(s.dof_local.ravel(),
+                               weights=schur.diagonals(*states[k], s.lay, s._plan)[0].ravel(),
+                               minlength=N3) for k in seen], axis=0) + s._H_lin_diag
+    want = np.maximum(want, OPT.SCALE_FLOOR * want.max())
+    np.testing.assert_allclose(s.scale_pos, want, rtol=1e-12)
