@@ -82,15 +82,14 @@ class _Base:
 class BandedSystem(_Base):
     """Lower banded storage ``ab[i - j, j] = A[i, j]`` in a grid ordering.
 
-    m, n: grid size; the ordering runs along the shorter side so the
-    bandwidth is set by min(m, n). ``pairs``: coupled vertex pairs (to size the band).
+    m, n: grid size; the ordering (:func:`band_order`) runs along the shorter
+    side so the bandwidth is set by min(m, n). ``pairs``: coupled vertex
+    pairs (to size the band).
     """
 
     def __init__(self, m: int, n: int, pairs):
         self.N = m * n
-        v = np.arange(self.N)
-        r, c = v // n, v % n
-        self.order = r * n + c if n <= m else c * m + r  # vertex -> position
+        self.order = band_order(m, n, pairs)  # vertex -> position
         a, b = pairs
         dv = np.abs(self.order[a] - self.order[b]).max() if len(a) else 0
         self.bw = 3 * int(dv) + 2
@@ -294,6 +293,26 @@ class _BlockStorage(_Base):
         return self._index(self.pos[vi], self.pos[vj], ki, kj)
 
 
+def band_order(m: int, n: int, pairs) -> np.ndarray:
+    """The grid ordering (vertex -> position) with the narrowest band for the
+    coupled vertex ``pairs``: rows or columns, each in either direction.
+
+    The web's stencil is skewed by its diagonal (W runs (r, c) -> (r+1, c+1)),
+    so the couplings two rows apart reach columns c .. c+2 but not c-2: run
+    the columns backwards and the widest coupling spans 2n instead of
+    2n + 2 positions (a band of 218 instead of 224 at 42 x 36, 5 % less
+    factorization work)."""
+    v = np.arange(m * n)
+    r, c = v // n, v % n
+    a, b = (np.asarray(x, np.int64).ravel() for x in pairs)
+    best, width = None, None
+    for order in (r * n + c, r * n + (n - 1 - c), c * m + r, c * m + (m - 1 - r)):
+        w = int(np.abs(order[a] - order[b]).max()) if a.size else 0
+        if width is None or w < width:
+            best, width = order, w
+    return best
+
+
 class CompactBandedSystem(_BlockStorage):
     """:class:`BandedSystem`'s banded Cholesky behind the compact block storage.
 
@@ -304,10 +323,7 @@ class CompactBandedSystem(_BlockStorage):
     """
 
     def __init__(self, m: int, n: int, pairs):
-        v = np.arange(m * n)
-        r, c = v // n, v % n
-        order = r * n + c if n <= m else c * m + r  # vertex -> position
-        self._init_storage(m, n, pairs, order)
+        self._init_storage(m, n, pairs, band_order(m, n, pairs))
         pat = self.pat
         dv = int((pat.pu - pat.pv).max()) if pat.key.size else 0
         self.bw = 3 * dv + 2

@@ -254,3 +254,16 @@ def test_multifrontal_rejects_far_couplings():
     far = (np.concatenate([pairs[0], [0]]), np.concatenate([pairs[1], [143]]))
     with pytest.raises(ValueError):
         LS.MultifrontalSystem(12, 12, far)
+
+
+@pytest.mark.parametrize("m, n", [(42, 36), (36, 42), (9, 7)])
+def test_band_order_takes_the_narrowest_band(m, n):
+    """The web's couplings two rows (or columns) apart reach two columns one
+    way only (the W diagonal): with that side's direction reversed the widest
+    coupling spans 2 min(m, n) positions, not 2 min(m, n) + 2."""
+    pairs, _ = web_pattern("GGG", m, n)
+    order = LS.band_order(m, n, pairs)
+    assert np.array_equal(np.sort(order), np.arange(m * n))  # a permutation
+    a, b = pairs
+    assert np.abs(order[a] - order[b]).max() == 2 * min(m, n)
+    assert LS.CompactBandedSystem(m, n, pairs).bw == 3 * 2 * min(m, n) + 2
