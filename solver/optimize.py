@@ -322,7 +322,10 @@ class Solver:
         self.dof_local = (3 * S[:, :, None] + np.arange(3)).reshape(S.shape[0], -1)
         self._plan = schur.plan(lay)
         self._ws = schur.Workspace()  # the assembled per-vertex arrays
-        self._ws_chunk = {sl.start: schur.Workspace() for sl, _ in self._chunks}  # scratch
+        # per vertex range what the LM's second right-hand side needs; the
+        # temporaries are shared (a 200 x 200 web: ~130 MB less)
+        self._ws_chunk = {sl.start: schur.Workspace() for sl, _ in self._chunks}
+        self._ws_scratch = schur.Workspace()
         if self.guide_ids.size:
             self.idx_guide = self.sys.block_index(self.guide_ids, self.guide_ids)
 
@@ -478,7 +481,7 @@ class Solver:
             K = Jpos.shape[0]
             schur.local_blocks(self.X, self.aux[sl], lay, self._plan, mu_a,
                                Jpos.reshape(K, -1, 7, 3), (M, rhs_loc, gp, ga, Z),
-                               self._ws_chunk[sl.start])
+                               self._ws_chunk[sl.start], self._ws_scratch)
             return
         r, Jp, _ = self._residuals(self.X, self.aux[sl], lay)
         K, R = r.shape

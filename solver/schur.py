@@ -75,8 +75,9 @@ class Workspace:
     """Arrays reused from call to call: a web's per-vertex blocks are
     megabytes, and fresh allocations of that size come back from the
     operating system as new pages every iteration (a measurable part of the
-    assembly time). ``get(name, shape)`` returns the same array while the
-    shape stays; a new name or shape allocates it zeroed."""
+    assembly time). ``get(name, shape)`` returns the same array for the same
+    name and shape; a new one is allocated zeroed (so one workspace can serve
+    vertex ranges of two sizes without reallocating)."""
 
     def __init__(self):
         self._a = {}
@@ -84,20 +85,23 @@ class Workspace:
         self.aux_diag_max = 0.0  # and its largest undamped auxiliary diagonal
 
     def get(self, name, shape):
-        a = self._a.get(name)
-        if a is None or a.shape != tuple(shape):
-            a = self._a[name] = np.zeros(shape)
+        key = (name, tuple(shape))
+        a = self._a.get(key)
+        if a is None:
+            a = self._a[key] = np.zeros(shape)
         return a
 
 
-def local_blocks(X, aux, lay: EN.Layout, pl: Plan, mu: float, Jp, out, ws: Workspace):
+def local_blocks(X, aux, lay: EN.Layout, pl: Plan, mu: float, Jp, out, ws: Workspace,
+                 scratch: Workspace | None = None):
     """Schur-reduced blocks of the interior vertices of ``lay``.
 
     X: (N, 3) positions; aux: (K, A) auxiliaries; mu: auxiliary damping;
     Jp: (K, P, 7, 3) buffer for the position Jacobian of the P position
     residuals, written in place (only its nonzero entries: a buffer that
     starts zeroed can be reused for every call with the same layout);
-    ws: scratch :class:`Workspace`.
+    ws: this vertex range's :class:`Workspace`; scratch: one for the
+    temporaries, which vertex ranges of the same size can share (default ws).
 
     Keeps in ``ws`` what a second right-hand side needs (``factors``, "U")
     and the largest undamped auxiliary diagonal (``aux_diag_max``).
@@ -111,6 +115,7 @@ def local_blocks(X, aux, lay: EN.Layout, pl: Plan, mu: float, Jp, out, ws: Works
     K = lay.K
     G = len(lay.geo)
     P = pl.blk.size
+    scratch = ws if scratch is None else scratch
     M_out, rhs_out, gp_out, ga, Z = out
     E = EN.edge_units(X, lay)
     U = np.stack([E[k][0] for k in pl.keys], axis=1, out=ws.get("U", (K, P, 3)))
@@ -118,10 +123,10 @@ def local_blocks(X, aux, lay: EN.Layout, pl: Plan, mu: float, Jp, out, ws: Works
     n = aux[:, 0:3]
     b = [aux[:, 3 + 3 * g:6 + 3 * g] for g in range(G)]
     V = np.stack([n if k == 0 else b[k - 1] for k in pl.blk], axis=1,
-                 out=ws.get("V", (K, P, 3)))
+                 out=scratch.get("V", (K, P, 3)))
     rp = np.einsum("kpj,kpj->kp", V, U)
     # position Jacobian: +-g at the two slots of every row
-    g = ws.get("g", (K, P, 3))
+    g = scratch.get("g", (K, P, 3))
     np.multiply(rp[:, :, None], U, out=g)
     np.subtract(V, g, out=g)
     g /= length[:, :, None]
@@ -178,19 +183,19 @@ def local_blocks(X, aux, lay: EN.Layout, pl: Plan, mu: float, Jp, out, ws: Works
     # kept for second right-hand sides with the same matrix (aux_solve)
     ws.factors = (Sinv, Dinv, d)
     Z[:, 0:3] = zn
-    T = ws.get("T", (K, P, P + 1))  # Ja_p Z
+    T = scratch.get("T", (K, P, P + 1))  # Ja_p Z
     T[:, pl.on_n] = Un @ zn
     for k in range(G):
         bz = np.einsum("kj,kjc->kc", b[k], zn)
         zb = DY[k] - d[k][:, :, None] * bz[:, None, :]
         Z[:, 3 + 3 * k:6 + 3 * k] = zb
         T[:, pl.on_b[k]] = Ub[k] @ zb
-    Wm = np.subtract(np.eye(P), T[:, :, :P], out=ws.get("W", (K, P, P)))
+    Wm = np.subtract(np.eye(P), T[:, :, :P], out=scratch.get("W", (K, P, P)))
     t = rp - T[:, :, P]
     J = Jp.reshape(K, P, 21)
-    JT = ws.get("JT", (K, 21, P))
+    JT = scratch.get("JT", (K, 21, P))
     JT[:] = J.transpose(0, 2, 1)  # contiguous: batched matmul is much faster
-    np.matmul(JT, np.matmul(Wm, J, out=ws.get("WJ", (K, P, 21))), out=M_out)
+    np.matmul(JT, np.matmul(Wm, J, out=scratch.get("WJ", (K, P, 21))), out=M_out)
     np.matmul(JT, t[:, :, None], out=rhs_out[:, :, None])
     np.negative(rhs_out, out=rhs_out)
     np.matmul(JT, rp[:, :, None], out=gp_out[:, :, None])
