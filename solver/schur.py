@@ -92,6 +92,41 @@ class Workspace:
         return a
 
 
+def _position_rows(X, aux, lay: EN.Layout, pl: Plan, U=None, V=None, g=None):
+    """The position residuals v . u of every interior vertex: unit vectors U
+    (K, P, 3), residuals rp (K, P) and position gradients g (K, P, 3),
+    g = (v - (v . u) u) / |p+ - p-| (+g at the row's slot ``plus``, -g at
+    ``minus``). U, V, g: optional output buffers."""
+    E = EN.edge_units(X, lay)
+    n = aux[:, 0:3]
+    U = np.stack([E[k][0] for k in pl.keys], axis=1, out=U)
+    length = np.stack([E[k][1] for k in pl.keys], axis=1)  # (K, P)
+    V = np.stack([n if k == 0 else aux[:, 3 * k:3 * k + 3] for k in pl.blk], axis=1, out=V)
+    rp = np.einsum("kpj,kpj->kp", V, U)
+    g = np.multiply(rp[:, :, None], U, out=g)
+    np.subtract(V, g, out=g)
+    g /= length[:, :, None]
+    return U, rp, g
+
+
+def _apply_inverse(aux, Sinv, Dinv, d, Yn, Yb):
+    """Solve H_aa z = y with the arrowhead's factors, for right-hand sides
+    in blocks: Yn (K, 3, c) on the normal, Yb (per geodesic family, K, 3, c)
+    on the binormals. Eliminating the binormals leaves S z_n = Y_n - sum_F
+    b_F (d_F^T Y_F), d_F = D_F^-1 n (the coupling b_F n^T has rank one);
+    then z_F = D_F^-1 Y_F - d_F (b_F^T z_n). Returns (z_n, [z_F])."""
+    n = aux[:, 0:3]
+    DY = [Dinv[g] @ Yb[g] for g in range(len(Dinv))]
+    rn = Yn.copy()
+    for g, dy in enumerate(DY):
+        b = aux[:, 3 + 3 * g:6 + 3 * g]
+        rn -= b[:, :, None] * np.einsum("kj,kjc->kc", n, dy)[:, None, :]
+    zn = Sinv @ rn
+    zb = [dy - d[g][:, :, None] * np.einsum("kj,kjc->kc", aux[:, 3 + 3 * g:6 + 3 * g], zn)[:, None, :]
+          for g, dy in enumerate(DY)]
+    return zn, zb
+
+
 def local_blocks(X, aux, lay: EN.Layout, pl: Plan, mu: float, Jp, out, ws: Workspace,
                  scratch: Workspace | None = None):
     """Schur-reduced blocks of the interior vertices of ``lay``.
@@ -117,19 +152,11 @@ def local_blocks(X, aux, lay: EN.Layout, pl: Plan, mu: float, Jp, out, ws: Works
     P = pl.blk.size
     scratch = ws if scratch is None else scratch
     M_out, rhs_out, gp_out, ga, Z = out
-    E = EN.edge_units(X, lay)
-    U = np.stack([E[k][0] for k in pl.keys], axis=1, out=ws.get("U", (K, P, 3)))
-    length = np.stack([E[k][1] for k in pl.keys], axis=1)  # (K, P)
     n = aux[:, 0:3]
     b = [aux[:, 3 + 3 * g:6 + 3 * g] for g in range(G)]
-    V = np.stack([n if k == 0 else b[k - 1] for k in pl.blk], axis=1,
-                 out=scratch.get("V", (K, P, 3)))
-    rp = np.einsum("kpj,kpj->kp", V, U)
+    U, rp, g = _position_rows(X, aux, lay, pl, ws.get("U", (K, P, 3)),
+                              scratch.get("V", (K, P, 3)), scratch.get("g", (K, P, 3)))
     # position Jacobian: +-g at the two slots of every row
-    g = scratch.get("g", (K, P, 3))
-    np.multiply(rp[:, :, None], U, out=g)
-    np.subtract(V, g, out=g)
-    g /= length[:, :, None]
     rows = np.arange(P)
     Jp[:, rows, pl.plus] = g
     Jp[:, rows, pl.minus] = -g
@@ -143,7 +170,7 @@ def local_blocks(X, aux, lay: EN.Layout, pl: Plan, mu: float, Jp, out, ws: Works
     nn = _outer(n, n)
     Yn = np.zeros((K, 3, P + 1))
     Yn[:, :, pl.on_n] = UnT
-    Dinv, DY, d, Ub = [], [], [], []
+    Dinv, Yb_all, d, Ub = [], [], [], []
     diag = []  # the undamped auxiliary diagonals (the LM's Marquardt scaling)
     for k in range(G):
         bk, on = b[k], pl.on_b[k]
@@ -162,7 +189,7 @@ def local_blocks(X, aux, lay: EN.Layout, pl: Plan, mu: float, Jp, out, ws: Works
         Yb[:, :, P] = gb
         Di = EN.inv3(Hbb)
         Dinv.append(Di)
-        DY.append(Di @ Yb)
+        Yb_all.append(Yb)
         d.append((Di @ n[:, :, None])[:, :, 0])
         Ub.append(Uk)
     ga[:, 0:3] = g_n
@@ -176,20 +203,16 @@ def local_blocks(X, aux, lay: EN.Layout, pl: Plan, mu: float, Jp, out, ws: Works
     for k in range(G):
         sigma = np.einsum("kj,kj->k", n, d[k])
         S -= sigma[:, None, None] * _outer(b[k], b[k])
-        q = np.einsum("kj,kjc->kc", n, DY[k])  # d_k^T Y_b = n^T D^-1 Y_b
-        Yn -= b[k][:, :, None] * q[:, None, :]
     Sinv = EN.inv3(S)
-    zn = Sinv @ Yn  # (K, 3, P+1)
     # kept for second right-hand sides with the same matrix (aux_solve)
     ws.factors = (Sinv, Dinv, d)
+    zn, zb = _apply_inverse(aux, Sinv, Dinv, d, Yn, Yb_all)  # (K, 3, P+1) each
     Z[:, 0:3] = zn
     T = scratch.get("T", (K, P, P + 1))  # Ja_p Z
     T[:, pl.on_n] = Un @ zn
     for k in range(G):
-        bz = np.einsum("kj,kjc->kc", b[k], zn)
-        zb = DY[k] - d[k][:, :, None] * bz[:, None, :]
-        Z[:, 3 + 3 * k:6 + 3 * k] = zb
-        T[:, pl.on_b[k]] = Ub[k] @ zb
+        Z[:, 3 + 3 * k:6 + 3 * k] = zb[k]
+        T[:, pl.on_b[k]] = Ub[k] @ zb[k]
     Wm = np.subtract(np.eye(P), T[:, :, :P], out=scratch.get("W", (K, P, P)))
     t = rp - T[:, :, P]
     J = Jp.reshape(K, P, 21)
@@ -237,19 +260,10 @@ def aux_solve(ws: Workspace, aux, y):
     """H_aa^-1 y (K, A) with the auxiliary blocks (and damping) of the last
     :func:`local_blocks` call that used the workspace ``ws``."""
     Sinv, Dinv, d = ws.factors
-    n = aux[:, 0:3]
     G = len(Dinv)
-    Dy = [(Dinv[g] @ y[:, 3 + 3 * g:6 + 3 * g, None])[:, :, 0] for g in range(G)]
-    rn = y[:, 0:3].copy()
-    for g in range(G):
-        rn -= aux[:, 3 + 3 * g:6 + 3 * g] * np.einsum("kj,kj->k", n, Dy[g])[:, None]
-    zn = (Sinv @ rn[:, :, None])[:, :, 0]
-    out = np.empty_like(y)
-    out[:, 0:3] = zn
-    for g in range(G):
-        b = aux[:, 3 + 3 * g:6 + 3 * g]
-        out[:, 3 + 3 * g:6 + 3 * g] = Dy[g] - d[g] * np.einsum("kj,kj->k", b, zn)[:, None]
-    return out
+    zn, zb = _apply_inverse(aux, Sinv, Dinv, d, y[:, 0:3, None],
+                            [y[:, 3 + 3 * g:6 + 3 * g, None] for g in range(G)])
+    return np.concatenate([zn[:, :, 0]] + [z[:, :, 0] for z in zb], axis=1)
 
 
 def aux_jp(U, pl: Plan, y):
@@ -280,7 +294,7 @@ def diagonals(X, aux, lay: EN.Layout, pl: Plan):
     per interior vertex and stencil position dof (K, 21), and the largest
     auxiliary diagonal entry (float; 0 for no vertices)."""
     K = lay.K
-    E = EN.edge_units(X, lay)
+    U, _, g = _position_rows(X, aux, lay, pl)
     n = aux[:, 0:3]
     d = np.zeros((K, 7, 3))
     auxd = [4.0 * n * n]
@@ -288,13 +302,9 @@ def diagonals(X, aux, lay: EN.Layout, pl: Plan):
         b = aux[:, 3 + 3 * k:6 + 3 * k]
         auxd[0] = auxd[0] + b * b
         auxd.append(4.0 * b * b + n * n)
-    for a, key in enumerate(pl.keys):
-        u, length = E[key]
-        blk = pl.blk[a]
-        v = n if blk == 0 else aux[:, 3 * blk:3 * blk + 3]
-        g = (v - np.einsum("kj,kj->k", v, u)[:, None] * u) / length[:, None]
-        d[:, pl.plus[a]] += g * g
-        d[:, pl.minus[a]] += g * g
-        auxd[blk] = auxd[blk] + u * u
+    for a in range(pl.blk.size):
+        d[:, pl.plus[a]] += g[:, a] ** 2
+        d[:, pl.minus[a]] += g[:, a] ** 2
+        auxd[pl.blk[a]] = auxd[pl.blk[a]] + U[:, a] ** 2
     amax = max((float(a.max()) for a in auxd if a.size), default=0.0)
     return d.reshape(K, 21), amax
