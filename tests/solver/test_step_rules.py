@@ -40,17 +40,24 @@ def test_capped_lm_keeps_its_damping_below_the_growth_damping(kind):
 
 
 def test_capped_lm_takes_the_capped_step_when_nothing_lowers_the_energy():
-    """At the cap a rejected step is taken anyway (bounded), as the growth
-    rule does; the run then keeps the best state seen."""
-    pb, Q = start("GGG", amp=0.05, seed=7)
-    s = OPT.Solver(pb, Q, rule="lmcap", max_step=0.2)
-    s.mu = s.mu_pos  # at the cap from the start
+    """At the cap a step that raises the energy is taken anyway (bounded), as
+    the growth rule does, instead of raising the damping further; the run
+    then hands back the best state seen."""
+    pb, Q = start("GGG", amp=0.02, seed=0)
+    s = OPT.Solver(pb, Q, rule="lmcap")
     E0 = s._E["total"]
-    res = s.run(iterations=8, tolerance=0, rtol=0)
+    X0 = s.X.copy()
+    rec = s.step()
+    assert not rec["accepted"]  # this first step raises the energy ...
+    assert rec["damping"] == pytest.approx(s.mu_pos)  # ... at the cap
+    assert rec["E_total"] > E0
+    assert 0 < rec["step"] <= s.max_step * (1 + 1e-12)
+    assert np.abs(s.X - X0).max() > 0  # and is taken
+    res = s.run(iterations=6, tolerance=0, rtol=0)
+    tot = [h["E_total"] for h in res.history]
+    assert min(tot) < E0  # later steps go below the start
+    assert s._E["total"] == pytest.approx(min([E0, rec["E_total"]] + tot))  # best kept
     assert np.isfinite(res.web).all()
-    assert all(h["step"] <= 0.2 * (1 + 1e-12) for h in res.history)
-    assert min(h["E_total"] for h in res.history) < E0
-    assert s._E["total"] == pytest.approx(min([E0] + [h["E_total"] for h in res.history]))
 
 
 def test_unknown_rule_is_refused():
