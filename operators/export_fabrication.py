@@ -59,9 +59,6 @@ class GRIDSHELL_OT_export_fabrication(FC.FabricationOverrides, bpy.types.Operato
 
     def execute(self, context):
         web = active_web(context)
-        if web is None:
-            self.report({"ERROR"}, "no active Gridshell web: select one (make it the active object)")
-            return {"CANCELLED"}
         try:
             fab, P = FC.compute(context, web, FC.fabricate_params(self, web))
             texts = FC.all_texts(fab, P)  # everything built before anything is written

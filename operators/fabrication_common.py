@@ -31,6 +31,7 @@ from bpy.props import EnumProperty, FloatProperty, IntProperty, StringProperty
 from ..solver import cutfiles
 from ..solver import fabricate as FAB
 from ..solver.errors import InputError
+from . import webstate
 from .export_web import web_positions
 
 OVERRIDE_SHIFT_ITEMS = (
@@ -65,6 +66,8 @@ class FabricationOverrides:
 
 
 def settings(web):
+    if web is None:  # called from a script without an active web
+        raise InputError(webstate.NO_ACTIVE_WEB)
     return web.gridshell.fabrication
 
 

@@ -14,6 +14,7 @@ import bpy
 from bpy.props import BoolProperty
 
 from . import fabrication_common as FC
+from . import webstate
 from .base import active_web
 
 
@@ -47,6 +48,9 @@ class GRIDSHELL_OT_fabrication_trim(bpy.types.Operator):
 
     def execute(self, context):
         web = active_web(context)
+        if web is None:  # a script without an active web (the poll stops the UI)
+            self.report({"ERROR"}, webstate.NO_ACTIVE_WEB)
+            return {"CANCELLED"}
         pg = FC.settings(web)
         if self.clear:
             pg.trim = ""

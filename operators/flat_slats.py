@@ -109,9 +109,6 @@ class GRIDSHELL_OT_show_flat_slats(FC.FabricationOverrides, bpy.types.Operator):
 
     def execute(self, context):
         web = active_web(context)
-        if web is None:
-            self.report({"ERROR"}, "no active Gridshell web: select one (make it the active object)")
-            return {"CANCELLED"}
         try:
             fab, P = FC.compute(context, web, FC.fabricate_params(self, web))
             items, _size = cutfiles.layout(fab)

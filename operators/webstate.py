@@ -126,6 +126,10 @@ def settings_of(obj) -> S.Settings:
                       weights=w, given=given)
 
 
+#: The one message for "this operator needs an active web" (polls say it too).
+NO_ACTIVE_WEB = "no active Gridshell web: select one (make it the active object)"
+
+
 def load_session(obj, *, reset: bool = False) -> S.WebSession:
     """Rebuild the web's :class:`WebSession` from its stored state.
 
@@ -133,6 +137,8 @@ def load_session(obj, *, reset: bool = False) -> S.WebSession:
     rounding), else the mesh's own coordinates (the user moved vertices; the
     auxiliaries are then recomputed). ``reset``: the reset positions instead.
     """
+    if obj is None:  # an operator called from a script without an active web
+        raise InputError(NO_ACTIVE_WEB)
     pg = obj.gridshell
     st = obj.get(STATE_KEY)
     if st is None or "P" not in st:

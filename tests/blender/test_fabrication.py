@@ -397,3 +397,15 @@ def test_export_menu_entry():
     layout = RecordingLayout()
     mod.menu_func(types.SimpleNamespace(layout=layout), bpy.context)
     assert layout.ops() == ["gridshell.export_fabrication"]
+
+
+def test_no_active_web_is_one_clear_error_wherever_an_operator_meets_it():
+    """Scripts can call operators' code with no active web (the polls stop
+    the UI): the session loader and the fabrication settings both name the
+    problem instead of failing on None."""
+    ops = addon().operators
+    err = solver().errors.InputError
+    for call in (lambda: ops.webstate.load_session(None),
+                 lambda: ops.fabrication_common.settings(None)):
+        with pytest.raises(err, match="no active Gridshell web: select one"):
+            call()
