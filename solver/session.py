@@ -200,7 +200,10 @@ class WebSession:
         if before and self.guide is not None:
             raise InputError("a guide curve steers the rows after V_0: grow before V_0 without it")
         n = self.shape[1]
-        checked, suspect = self.shape[0], False
+        # the web as it was at the last clean check: later rounds move every
+        # row, so the rows kept on a stop must be these, not a truncation of
+        # the folded web (which was seen to keep the fold)
+        clean, suspect = self._snapshot(), False
         self.stopped = None
         for k in range(rows):
             t0 = time.perf_counter()
@@ -233,27 +236,31 @@ class WebSession:
                 # still there at the next check (or at the end)
                 pairs = _inner_pairs(MC.self_intersections(self.P), *self.shape)
                 if len(pairs) == 0:
-                    checked, suspect = self.shape[0], False
+                    clean, suspect = self._snapshot(), False
                 elif suspect or last:
-                    self._stop(pairs, checked, before)
+                    self._stop(pairs, clean)
                     yield ("stopped", self.stopped)
                     return
                 else:
                     suspect = True
 
-    def _stop(self, pairs, clean_rows: int, before: bool):
-        """The web intersects itself (quad pairs ``pairs``): drop the rows
-        added since the last clean check and say so in ``self.stopped``."""
+    def _snapshot(self):
+        """What :meth:`_stop` restores: copies of the positions, auxiliaries
+        and approximated vertex ids."""
+        return (self.P.copy(), None if self.aux is None else self.aux.copy(),
+                self.appro_ids.copy())
+
+    def _stop(self, pairs, clean):
+        """The web intersects itself (quad pairs ``pairs``): go back to the
+        web of the last clean check (``clean``, from :meth:`_snapshot`) and
+        say so in ``self.stopped``."""
         m, n = self.shape
         q = int(pairs[0][1])
         row = q // (n - 1) + 1  # the quad's upper row
-        drop = m - clean_rows
-        self.P = self.P[drop:] if before else self.P[:clean_rows]
-        if before:
-            self.appro_ids = self.appro_ids - drop * n
-        self.aux = None
-        self.stopped = (f"growth stopped: row {row} made the web intersect itself (quads "
-                        f"{int(pairs[0][0])} and {q}); kept {self.shape[0]} rows. Change the "
+        self.P, self.aux, self.appro_ids = clean
+        self.stopped = (f"growth stopped: at {m} rows the web intersects itself near row {row} "
+                        f"(quads {int(pairs[0][0])} and {q}); kept the {self.shape[0]} rows of "
+                        "the last clean check. Change the "
                         "first strip (side, width, tilt), steer with a guide curve or grow fewer rows")
         self.status = "self_intersection"
 

@@ -53,19 +53,36 @@ def test_grow_before_refuses_a_guide():
         list(s.grow_steps(1, before=True))
 
 
-def test_growth_stops_when_the_web_would_intersect_itself():
+@pytest.mark.parametrize("iterations", [0, 4])
+def test_growth_stops_when_the_web_would_intersect_itself(iterations):
     """A web rolled up on a tight cylinder: growing along the axis-crossing
-    direction wraps it round onto itself; growth must stop cleanly."""
+    direction wraps it round onto itself; growth must stop cleanly, keeping
+    the web of the last clean check (with optimization rounds, which move
+    the earlier rows too, not the folded web cut back)."""
     # rows go round a cylinder of radius 0.5 with 0.1 spacing: a full turn
     # (2 pi 0.5 = 3.14) is reached after ~31 rows, so 40 rows cross.
     P = analytic.cylinder_ggg(3, 10, h=0.1, radius=0.5)
     s, _ = DS.build_session(DS.normalize({"kind": "GGG", "web": P, "rows": 3,
-                                          "approximate": "curve", "iterations": 0}))
+                                          "approximate": "curve", "iterations": iterations}))
     s.settings.ggg_normal = "principal"
-    events = list(s.grow_steps(60))
+    events, seen = [], {}
+    for ev in s.grow_steps(60):
+        events.append(ev)
+        if ev[0] != "stopped":
+            seen[s.shape[0]] = (s.P.copy(), s.appro_ids.copy())  # last state at each size
     from solver import meshcheck
     assert s.stopped is not None
-    assert events[-1][0] == "stopped" and "intersect itself" in s.stopped
+    assert events[-1][0] == "stopped" and "intersects itself" in s.stopped
+    assert f"kept the {s.P.shape[0]} rows" in s.stopped
+    # the kept web is the one that passed the last check, not the folded web
+    # cut back to that many rows (later rounds move the earlier rows too)
+    P_clean, ids_clean = seen[s.P.shape[0]]
+    np.testing.assert_array_equal(s.P, P_clean)
+    np.testing.assert_array_equal(s.appro_ids, ids_clean)
+    folded = max(seen)
+    assert folded > s.P.shape[0]
+    if iterations:
+        assert np.abs(seen[folded][0][:s.P.shape[0]] - P_clean).max() > 1e-6
     from solver.session import _inner_pairs
     assert len(_inner_pairs(meshcheck.self_intersections(s.P), *s.P.shape[:2])) == 0
     assert s.P.shape[0] < 63
