@@ -130,27 +130,31 @@ def _segment_hits(A, B, T0, T1, T2, eps=1e-12):
 
 def _box_pairs(lo, hi):
     """Broad phase: pairs (K, 2) of box indices, a < b, unique, whose
-    axis-aligned boxes [lo, hi] (F, 3) overlap. Each box goes into the cells of
-    a uniform grid with cell = the largest box extent (so a box meets at most
-    2 x 2 x 2 cells); pairs sharing a cell come from sorting the cell keys."""
-    h = float((hi - lo).max()) if len(lo) else 0.0
-    if not h > 0:
+    axis-aligned boxes [lo, hi] (F, 3) overlap. Each box goes into every
+    cell of a uniform grid that it meets; pairs sharing a cell come from
+    sorting the cell keys.
+
+    The cell is twice the median box extent, but at least an eighth of the
+    largest (so no box meets more than 9 x 9 x 9 cells). A cell as large as
+    the largest box, as before, put hundreds of triangles in one cell where
+    a web's rows widen (an AGG web from curve5: 16 000 candidate pairs and
+    130 ms per check, 12 % of the design's time)."""
+    ext = (hi - lo).max(axis=1) if len(lo) else np.zeros(0)
+    if not len(ext) or not ext.max() > 0:
         return np.zeros((0, 2), int)
+    h = max(2.0 * float(np.median(ext)), float(ext.max()) / 8.0)
     origin = lo.min(axis=0)
     clo = np.floor((lo - origin) / h).astype(np.int64)
     chi = np.floor((hi - origin) / h).astype(np.int64)
-    dims = chi.max(axis=0) + 2
-    keys, ids = [], []
-    F = len(lo)
-    for dx in (0, 1):
-        for dy in (0, 1):
-            for dz in (0, 1):
-                c = clo + np.array([dx, dy, dz])
-                inside = (c <= chi).all(axis=1)
-                key = (c[:, 0] * dims[1] + c[:, 1]) * dims[2] + c[:, 2]
-                keys.append(key[inside])
-                ids.append(np.arange(F)[inside])
-    pairs = _pairs_in_groups(np.concatenate(keys), np.concatenate(ids))
+    dims = chi.max(axis=0) + 1
+    span = chi - clo + 1  # (F, 3) cells per axis
+    cnt = span.prod(axis=1)
+    ids = np.repeat(np.arange(len(lo)), cnt)
+    k = np.arange(ids.size) - np.repeat(np.cumsum(cnt) - cnt, cnt)  # cell number in its box
+    sy, sz = span[ids, 1], span[ids, 2]
+    c = clo[ids] + np.stack([k // (sy * sz), (k // sz) % sy, k % sz], axis=1)
+    key = (c[:, 0] * dims[1] + c[:, 1]) * dims[2] + c[:, 2]
+    pairs = _pairs_in_groups(key, ids)
     if not len(pairs):
         return pairs
     a, b = pairs[:, 0], pairs[:, 1]
