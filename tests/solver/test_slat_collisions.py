@@ -229,10 +229,17 @@ def test_fabrication_report_lists_slat_collisions():
 
 # --------------------------------------------------------------------------- shared machinery
 
-def test_box_pairs_matches_brute_force():
+@pytest.mark.parametrize("spread", [1.0, 30.0])
+def test_box_pairs_matches_brute_force(spread):
+    """Boxes of similar sizes, and boxes up to 30x the median (which meet
+    many grid cells, as a widening web's triangles do)."""
     rng = np.random.default_rng(3)
     lo = rng.uniform(0, 1, size=(300, 3))
-    hi = lo + rng.uniform(0, 0.15, size=(300, 3))
+    big = np.where(rng.uniform(size=(300, 1)) < 0.05, spread, 1.0)  # 5 % large boxes
+    size = rng.uniform(0, 0.05, size=(300, 3)) * big
+    hi = lo + size
+    if spread > 1:
+        assert (hi - lo).max() > 8 * np.median((hi - lo).max(axis=1))
     got = {tuple(p) for p in M._box_pairs(lo, hi).tolist()}
     ov = ((lo[:, None] <= hi[None]) & (lo[None] <= hi[:, None])).all(axis=2)
     i, j = np.nonzero(np.triu(ov, 1))
