@@ -53,8 +53,8 @@ def test_grow_before_refuses_a_guide():
         list(s.grow_steps(1, before=True))
 
 
-@pytest.mark.parametrize("iterations", [0, 4])
-def test_growth_stops_when_the_web_would_intersect_itself(iterations):
+@pytest.mark.parametrize("iterations, before", [(0, False), (4, False), (4, True)])
+def test_growth_stops_when_the_web_would_intersect_itself(iterations, before):
     """A web rolled up on a tight cylinder: growing along the axis-crossing
     direction wraps it round onto itself; growth must stop cleanly, keeping
     the web of the last clean check (with optimization rounds, which move
@@ -66,7 +66,7 @@ def test_growth_stops_when_the_web_would_intersect_itself(iterations):
                                           "approximate": "curve", "iterations": iterations}))
     s.settings.ggg_normal = "principal"
     events, seen = [], {}
-    for ev in s.grow_steps(60):
+    for ev in s.grow_steps(60, before=before):
         events.append(ev)
         if ev[0] != "stopped":
             seen[s.shape[0]] = (s.P.copy(), s.appro_ids.copy())  # last state at each size
