@@ -215,6 +215,12 @@ def main(argv=None) -> int:
     except InputError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except MemoryError:
+        # a web too large for this machine (e.g. --cols in the hundreds of
+        # thousands): say so in one line, like any other bad input
+        print("error: out of memory: the web is too large for this machine; "
+              "use fewer --cols or --rows", file=sys.stderr)
+        return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)
         return 130

@@ -373,3 +373,28 @@ def test_evaluate_bad_input(case, bad):
 def test_no_out_is_bad_input():
     p = solver("design", "--kind", "GGG", "--curve", ref("curve5.obj"), "--rows", 4)
     assert_bad_input(p)
+
+
+def test_out_of_memory_is_one_line(tmp_path):
+    """A web too large for the machine (here: 300 000 columns under a 2.5 GB
+    address-space limit) exits with code 2 and one line naming the fix, no
+    traceback, no file."""
+    resource = pytest.importorskip("resource")
+    t = np.linspace(0, 3, 40)
+    curve = tmp_path / "c.obj"
+    write_curve(curve, np.stack([t, np.sin(t), 0.2 * t * t], axis=1))
+    out = tmp_path / "W.obj"
+    limit = 2500 * 1024 * 1024
+
+    def cap():
+        resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
+
+    env = dict(os.environ, OPENBLAS_NUM_THREADS="1")
+    p = subprocess.run([sys.executable, "-m", "solver", "design", "--kind", "GGG",
+                        "--curve", str(curve), "--cols", "300000", "--rows", "4",
+                        "--out", str(out)], cwd=ROOT, capture_output=True, text=True,
+                       timeout=300, env=env, preexec_fn=cap)
+    assert p.returncode == 2, p.stderr[-2000:]
+    lines = [l for l in p.stderr.splitlines() if l.strip()]
+    assert len(lines) == 1 and "out of memory" in lines[0] and "--cols" in lines[0], p.stderr
+    assert not out.exists()
