@@ -12,7 +12,8 @@ Prints one JSON object (``--json``) or a table:
   the solver is built once at the press (not timed);
 * ``iso_speedup``: per-iteration time of the full GGG energy divided by that
   of the isometric energy (Eq. 24, :mod:`solver.iso`) on the same 42 x 36 web
-  with the same solver infrastructure (same drag, same back end);
+  with the same solver infrastructure (same drag, same back end), the two
+  drags' moves interleaved so that both see the same machine speed;
 * ``iteration_parts_ms``: for both energies, the mean ``assembly`` and
   ``solve`` (factorization and triangular solves) time of one iteration.
 
@@ -66,21 +67,31 @@ def session_of(P):
 
 def drag_times(P, moves=15, isometric=False):
     """Per-move wall times (s) of a drag of an interior vertex along its
-    normal, 0.1 reference lengths per move; the session is restored after."""
+    normal, 0.1 reference lengths per move; the session is restored after.
+    ``isometric`` may be a tuple of flags: then one drag per flag runs with
+    their moves interleaved (move k of each in turn), so that all see the
+    same phase of a machine whose speed drifts, and a list of
+    (times, drag) comes back."""
+    flags = isometric if isinstance(isometric, tuple) else (isometric,)
     m, n, _ = P.shape
-    s = session_of(P)
     v = (m // 2) * n + n // 2
     X = P.reshape(-1, 3)
     nrm = np.cross(X[v + 1] - X[v - 1], X[v + n] - X[v - n])
     nrm /= np.linalg.norm(nrm)
-    d = DR.Drag(s, v, isometric=isometric)
-    times = []
+    runs = []
+    for iso in flags:
+        s = session_of(P)
+        runs.append((s, DR.Drag(s, v, isometric=iso), []))
     for k in range(1, moves + 1):
-        t = time.perf_counter()
-        d.move(X[v] + 0.1 * k * s.L * nrm)
-        times.append(time.perf_counter() - t)
-    d.cancel()
-    return np.array(times), d
+        for s, d, times in runs:
+            t = time.perf_counter()
+            d.move(X[v] + 0.1 * k * s.L * nrm)
+            times.append(time.perf_counter() - t)
+    out = []
+    for _, d, times in runs:
+        d.cancel()
+        out.append((np.array(times), d))
+    return out if isinstance(isometric, tuple) else out[0]
 
 
 def main(argv=None):
@@ -97,8 +108,8 @@ def main(argv=None):
         out["drag_update_ms"][key] = round(1e3 * float(np.median(t)), 3)
         info[key] = src
     P = webs["42x36"][0]
-    full, df = drag_times(P, a.moves)
-    iso, di = drag_times(P, a.moves, isometric=True)
+    # interleaved, so that a drift of the machine's speed hits both alike
+    (full, df), (iso, di) = drag_times(P, a.moves, isometric=(False, True))
     out["iso_speedup"] = round(float(np.median(full) / np.median(iso)), 3)
     # where an iteration's time goes (means over the drag): the energy's own
     # assembly and the shared factorization + solve
