@@ -27,6 +27,8 @@ os.environ.setdefault("BLENDER_USER_RESOURCES", tempfile.mkdtemp(prefix="gridshe
 import bpy  # noqa: E402  (after BLENDER_USER_RESOURCES)
 
 MODULE = "bl_ext.user_default.gridshell_webs"
+#: Panel warnings that fail the demo (folds, early stops, a misaligned guide).
+WARNINGS = ("self-intersection:", "growth stopped:", "guide binormals")
 #: Where each web sits in the render (the curves are moved, not the webs).
 OFFSETS = {"GGG": (-3.2, 0.0, 0.0), "AGG": (0.0, 0.0, 0.0), "AAG": (3.2, 0.0, 0.0)}
 COLOURS = {"GGG": (0.80, 0.55, 0.30, 1), "AGG": (0.35, 0.55, 0.80, 1), "AAG": (0.45, 0.70, 0.40, 1)}
@@ -139,6 +141,11 @@ def main(argv=None):
         assert bpy.ops.gridshell.build_web() == {"FINISHED"}
         web = bpy.context.active_object
         secs = time.perf_counter() - t
+        # the showcase must show clean webs: a fold or a guide that fights
+        # the web (as the first guide of this file did) fails the demo
+        bad = [w for w in web.gridshell.warning.split("; ") if w.startswith(WARNINGS)]
+        if bad:
+            raise SystemExit(f"demo: the {kind} web has warnings: {'; '.join(bad)}")
         web.data.materials.append(material(f"{kind} web", (0.85, 0.85, 0.85, 1)))
         assert bpy.ops.gridshell.extract_slats(every=2, width=0.06, thickness=0.01) == {"FINISHED"}
         slat_mat = material(f"{kind} slats", COLOURS[kind])
