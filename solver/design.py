@@ -19,6 +19,7 @@ import numpy as np
 
 from . import curves as CV
 from . import guide as GD
+from . import meshcheck as MC
 from . import objio
 from . import optimize as OPT
 from . import strip as ST
@@ -282,7 +283,13 @@ def run(design: dict, log=None):
     ev = s.evaluate()
     tol = d["tolerance"]
     report = dict(ev.as_dict())
+    # flipped quads and crossing quad pairs of the whole web, boundary
+    # included (growth only stops on inner crossings): a fold along a
+    # guided column satisfies every per-vertex constraint, so E_c alone
+    # does not show it
+    checks = MC.check_web(s.P)
     report.update({
+        "checks": checks,
         "diagonal": info["diagonal"], "reversed": info["reversed"],
         "approximate": info["approximate"],
         "stopped": s.stopped,
@@ -298,6 +305,10 @@ def run(design: dict, log=None):
         "design": {k: (f"<array {'x'.join(map(str, v.shape))}>" if isinstance(v, np.ndarray) else v)
                    for k, v in d.items() if k not in ("quiet",)},
     })
+    if log and (checks["flipped_faces"] or checks["self_intersections"]):
+        log(f"warning: the web has {len(checks['flipped_faces'])} flipped quads and "
+            f"{len(checks['self_intersections'])} crossing quad pairs (report: checks); "
+            "change the first strip, the guide or the rows")
     if log:
         log(f"{ev.kind} {ev.rows}x{ev.cols}: E_c {ev.E_c:.3g}, "
             f"E_fair/|V| {ev.E_fair_per_vertex:.3g}, {s.iterations} iterations, "

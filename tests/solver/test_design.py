@@ -365,3 +365,27 @@ def test_report_gives_the_weights_of_the_last_polish_round():
     _, rep = DS.run({"kind": "GGG", "web": P, "rows": 8, "tolerance": 0, "iterations": 2,
                      "lambda-appro": 0.5})
     assert rep["final_weights"]["lambda_appro"] == 0.5
+
+
+def test_report_checks_name_flipped_quads():
+    """The report's ``checks`` lists the web's flipped quads and crossing
+    pairs, boundary included (a fold along a guided column keeps E_c small),
+    and the log warns; a clean web has empty lists and no warning."""
+    from solver import meshcheck as MC
+    from tests import analytic
+
+    P = analytic.cylinder_ggg(6, 8, h=0.1, radius=1.0)
+    logs = []
+    _, rep = DS.run({"kind": "GGG", "web": P, "rows": 6, "iterations": 0}, log=logs.append)
+    assert rep["checks"] == {"flipped_faces": [], "self_intersections": []}
+    assert not [l for l in logs if l.startswith("warning")]
+    Q = P.copy()
+    # push a corner vertex through its quad: quad 0 flips
+    Q[0, 0] = Q[1, 1] + 0.5 * (Q[1, 1] - Q[0, 0])
+    assert MC.flipped_faces(Q).size
+    logs = []
+    _, rep = DS.run({"kind": "GGG", "web": Q, "rows": 6, "iterations": 0}, log=logs.append)
+    assert rep["checks"] == MC.check_web(Q)
+    assert 0 in rep["checks"]["flipped_faces"]
+    warn = [l for l in logs if l.startswith("warning")]
+    assert len(warn) == 1 and f"{len(rep['checks']['flipped_faces'])} flipped quads" in warn[0]
