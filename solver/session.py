@@ -54,6 +54,14 @@ class Settings:
     energy: str = "osculating"
 
 
+def _inner_quads(quads, m, n):
+    """The quads (0-based indices) that lie inside the web (touch no
+    boundary row or column); see :func:`_inner_pairs`."""
+    q = np.asarray(quads, int).ravel()
+    r, c = np.divmod(q, n - 1)
+    return q[(r > 0) & (r < m - 2) & (c > 0) & (c < n - 2)]
+
+
 def _inner_pairs(pairs, m, n):
     """The intersecting quad pairs whose quads both lie inside the web (touch
     no boundary row or column). The gridshell is made from the inner
@@ -185,11 +193,11 @@ class WebSession:
         ``optimize_every`` rows with the growth rule (fixed-damping GN unless
         the optimizer is forced). Yields ("row", m) after each new row and
         ("iteration", record) after each solver iteration. Every
-        INTERSECTION_CHECK_EVERY rows the web is checked for self-intersection;
-        if its inner part still crosses itself at the next check (or at the
-        last row),
-        growth stops, the rows since the last clean check are dropped,
-        ("stopped", message) is yielded and ``self.stopped`` says why.
+        INTERSECTION_CHECK_EVERY rows the web is checked for self-intersection
+        and folds (:meth:`_inner_fault`); if its inner part is still faulty at
+        the next check (or at the last row), growth stops, the web goes back
+        to the last clean check, ("stopped", message) is yielded and
+        ``self.stopped`` says why.
 
         ``before=True`` grows on the other side of V_0: new rows go before
         row 0 (so row indices of existing vertices shift by one per row; the
@@ -234,11 +242,11 @@ class WebSession:
                 # a fold that the next rounds smooth out is common near the
                 # extrapolated corners early in growth: stop only when it is
                 # still there at the next check (or at the end)
-                pairs = _inner_pairs(MC.self_intersections(self.P), *self.shape)
-                if len(pairs) == 0:
+                fault = self._inner_fault()
+                if fault is None:
                     clean, suspect = self._snapshot(), False
                 elif suspect or last:
-                    self._stop(pairs, clean)
+                    self._stop(fault, clean)
                     yield ("stopped", self.stopped)
                     return
                 else:
@@ -250,18 +258,32 @@ class WebSession:
         return (self.P.copy(), None if self.aux is None else self.aux.copy(),
                 self.appro_ids.copy())
 
-    def _stop(self, pairs, clean):
-        """The web intersects itself (quad pairs ``pairs``): go back to the
-        web of the last clean check (``clean``, from :meth:`_snapshot`) and
-        say so in ``self.stopped``."""
+    def _inner_fault(self):
+        """What is wrong with the inner part of the web, or None: its
+        triangles cross, or a quad is flipped (a fold whose triangles share
+        vertices, so no crossing test sees it; an AGG web from curve5 folds
+        so along its first strip at 32 rows and crosses only at 38)."""
         m, n = self.shape
-        q = int(pairs[0][1])
-        row = q // (n - 1) + 1  # the quad's upper row
+        pairs = _inner_pairs(MC.self_intersections(self.P), m, n)
+        if len(pairs):
+            q = int(pairs[0][1])
+            return (f"the web intersects itself near row {q // (n - 1) + 1} "
+                    f"(quads {int(pairs[0][0])} and {q})")
+        flipped = _inner_quads(MC.flipped_faces(self.P), m, n)
+        if len(flipped):
+            q = int(flipped[0])
+            return f"the web folds over near row {q // (n - 1) + 1} (quad {q} is flipped)"
+        return None
+
+    def _stop(self, fault, clean):
+        """The web's inner part is faulty (``fault``, from :meth:`_inner_fault`):
+        go back to the web of the last clean check (``clean``, from
+        :meth:`_snapshot`) and say so in ``self.stopped``."""
+        m = self.shape[0]
         self.P, self.aux, self.appro_ids = clean
-        self.stopped = (f"growth stopped: at {m} rows the web intersects itself near row {row} "
-                        f"(quads {int(pairs[0][0])} and {q}); kept the {self.shape[0]} rows of "
-                        "the last clean check. Change the "
-                        "first strip (side, width, tilt), steer with a guide curve or grow fewer rows")
+        self.stopped = (f"growth stopped: at {m} rows {fault}; kept the {self.shape[0]} rows of "
+                        "the last clean check. Change the first strip (side, width, tilt), "
+                        "steer with a guide curve or grow fewer rows")
         self.status = "self_intersection"
 
     def grow(self, rows: int):

@@ -14,6 +14,12 @@ MODULE = "bl_ext.user_default.gridshell_webs"
 #: A gentle 3D arc without inflections (good for GGG, AGG and AAG).
 ARC = [(round(3 * np.sin(t), 4), round(3 * (1 - np.cos(t)), 4), round(0.4 * t, 4))
        for t in np.linspace(0.0, 1.2, 13)]
+#: A guide for ARC that an AGG web follows cleanly: it starts at ARC's first
+#: point at 45 degrees from the negative principal normal towards the tangent,
+#: its binormal within 14 degrees of the web's tangent plane (paper Fig. 19);
+#: 6 rows at 14 columns have no flipped quad. (A guide leaving along +y, the
+#: first one these tests used, folds the first strip: growth stops there.)
+GUIDE = [(0.0, 0.0, 0.0), (0.29, -0.268, 0.062), (0.568, -0.532, 0.175), (0.829, -0.787, 0.339)]
 #: An S-curve: an inflection in the middle (AAG must refuse it).
 S_CURVE = [(0.0, 0.0, 0.0), (1.0, 0.8, 0.0), (2.0, 1.0, 0.0), (3.0, 0.0, 0.0),
            (4.0, -1.0, 0.0), (5.0, -0.8, 0.0), (6.0, 0.0, 0.0)]

@@ -6,7 +6,7 @@ import pytest
 
 import bpy
 
-from gs_helpers import (ARC, S_CURVE, attribute, build, configure, coords, datablock_counts,
+from gs_helpers import (ARC, GUIDE, S_CURVE, attribute, build, configure, coords, datablock_counts,
                         make_curve, solver, web_array)
 
 TRANSFORM = dict(location=(1.0, -2.0, 0.5), rotation=(0.3, -0.2, 0.7), scale=(1.5, 1.5, 1.5))
@@ -119,7 +119,7 @@ def test_second_curve_and_guide_inputs():
     S = solver()
     f32 = lambda pts: np.array(pts, np.float32).astype(float)  # noqa: E731
     V1 = [(x - 0.15 * np.sin(i / 2), y + 0.3, z + 0.2) for i, (x, y, z) in enumerate(ARC)]
-    G = [(0.0, 0.0, 0.0), (-0.1, 0.3, 0.35), (-0.15, 0.6, 0.75), (-0.15, 0.85, 1.2)]
+    G = GUIDE
     web = build(curve=make_curve("V0"), curve2=make_curve("V1", pts=V1), kind="GGG")
     cu2 = S.curves.resample(f32(V1), 14)
     ref, _ = S.design.run({"kind": "GGG", "curve": f32(ARC), "curve2": cu2, "cols": 14, "rows": 6})
@@ -127,6 +127,7 @@ def test_second_curve_and_guide_inputs():
     bpy.context.scene.gridshell.curve2 = None
     web = build(curve=bpy.data.objects["V0"], guide=make_curve("G", pts=G), kind="AGG")
     ref, _ = S.design.run({"kind": "AGG", "curve": f32(ARC), "guide": f32(G), "cols": 14, "rows": 6})
+    assert web.gridshell.rows == 6 and ref.P.shape == (6, 14, 3)
     assert np.abs(web_array(web) - ref.P).max() < 1e-5
     assert "guide_points" in web["gridshell_state"]
 
@@ -232,8 +233,9 @@ def test_bevelled_curve_uses_its_centre_line():
 def test_guide_far_from_tangent_is_warned_about():
     """Paper Fig. 19: a guide whose binormals stand off the surface."""
     bad = [(0, 0, 0), (-0.2, 0.3, 0.0), (-0.3, 0.7, 0.0), (-0.3, 1.2, 0.0)]
-    good = [(0, 0, 0), (0.0, 0.3, 0.3), (0.0, 0.5, 0.7), (0.0, 0.55, 1.2)]
+    good = GUIDE
     web = build(curve=make_curve(), guide=make_curve("Bad", pts=bad), kind="AGG")
     assert "Fig. 19" in web.gridshell.warning
     web = build(curve=bpy.data.objects["Arc"], guide=make_curve("Good", pts=good), kind="AGG")
+    assert web.gridshell.rows == 6  # a web the check can judge (4 rows at least)
     assert "Fig. 19" not in web.gridshell.warning

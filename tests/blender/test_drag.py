@@ -10,9 +10,8 @@ import pytest
 
 import bpy
 
-from gs_helpers import MODULE, RecordingLayout, build, check_consistent, make_curve, stored_P, web_array
+from gs_helpers import GUIDE, MODULE, RecordingLayout, build, check_consistent, make_curve, stored_P, web_array
 
-GOOD_GUIDE = [(0, 0, 0), (0.0, 0.3, 0.3), (0.0, 0.5, 0.7), (0.0, 0.55, 1.2)]
 
 
 def mod(name):
@@ -341,7 +340,8 @@ def test_resolve_edits_refuses_edited_topology():
 
 @pytest.fixture
 def guided():
-    web = build(curve=make_curve(), guide=make_curve("G", pts=GOOD_GUIDE), kind="AGG")
+    web = build(curve=make_curve(), guide=make_curve("G", pts=GUIDE), kind="AGG")
+    assert web.gridshell.rows == 6 and "growth stopped" not in web.gridshell.warning
     return web, bpy.data.objects["G"]
 
 
@@ -370,12 +370,12 @@ def test_live_guide_resolves_after_a_guide_edit_throttled(guided, no_handler):
     bpy.context.scene.gridshell.live_guide = True
     assert live(LG, state, 100.0)[0] == "unchanged"  # the web already follows this guide
     P0 = co32(web).copy()
-    g.data.splines[0].points[3].co = (0.1, 0.6, 1.25, 1.0)
+    g.data.splines[0].points[3].co = (0.86, -0.76, 0.4, 1.0)
     status, msg = live(LG, state, 100.0)
     assert status == "solved" and "re-solved" in msg
     assert not np.array_equal(co32(web), P0)
     st = web["gridshell_state"]
-    assert np.allclose(np.array(st["guide_points"].to_list()).reshape(-1, 3)[3], (0.1, 0.6, 1.25), atol=1e-6)
+    assert np.allclose(np.array(st["guide_points"].to_list()).reshape(-1, 3)[3], (0.86, -0.76, 0.4), atol=1e-6)
     check_consistent(web, web.gridshell.rows)
     t = 100.0
     for _ in range(LG.MAX_ROUNDS):  # follow-up rounds (timers) until the web settles
@@ -386,7 +386,7 @@ def test_live_guide_resolves_after_a_guide_edit_throttled(guided, no_handler):
         assert live(LG, state, t)[0] == "solved"
     assert not state.more
     assert live(LG, state, t + 0.01)[0] == "unchanged"
-    g.data.splines[0].points[3].co = (0.15, 0.6, 1.3, 1.0)
+    g.data.splines[0].points[3].co = (0.88, -0.75, 0.44, 1.0)
     assert live(LG, state, t + 0.1)[0] == "throttled"  # within MIN_INTERVAL of the last solve
     assert live(LG, state, t + 0.1 + LG.MIN_INTERVAL)[0] == "solved"
 
@@ -416,7 +416,7 @@ def test_live_guide_handler_follows_depsgraph_updates(guided):
     bpy.context.scene.gridshell.live_guide = True
     bpy.context.view_layer.update()
     before = co32(web).copy()
-    g.data.splines[0].points[3].co = (0.1, 0.6, 1.25, 1.0)
+    g.data.splines[0].points[3].co = (0.86, -0.76, 0.4, 1.0)
     g.data.update_tag()
     bpy.context.view_layer.update()  # runs depsgraph_update_post
     assert not np.array_equal(co32(web), before)

@@ -317,10 +317,11 @@ def test_agg_held_strip_fixes_the_web_in_its_domain_of_dependence():
         "linear) is the strip's exact continuation (test above), whose row spacing grows "
         "1.25-1.3x per row (U edges 0.64 -> 3.73 L at column 18 by row 8; curve5's strip at "
         "71 columns grows alike per arc length: geometry, not discretization): E_fair/|V| "
-        "1.2e-3, bbd 3.2 at 10 rows; at 42 rows a fold stops it at 26 rows, bbd 8.0. Growth "
-        "rule, sweeps, iterations, LM and offset propagation give the same web (0.003 L). "
-        "Only moving V_1 helps, which λ_appro 1 forbids; approximating V_0 only passes at "
-        "10 rows (2.2e-5, bbd 2.03) but squeezes V_1 onto V_0 and folds at 32 rows"))),
+        "1.2e-3, bbd 3.2 at 10 rows; asked for 42 rows it crosses itself at 22 and keeps "
+        "18, bbd 27.9. Growth rule, sweeps, iterations, LM and offset propagation give the "
+        "same web (0.003 L). Only moving V_1 helps, which λ_appro 1 forbids; approximating "
+        "V_0 only passes at 10 rows (2.2e-5, bbd 2.03) and reaches 42 rows, but with bbd "
+        "11.1 and E_fair/|V| 7.0e-4 (2026-12-13)"))),
     "curve",
 ])
 def test_agg_from_the_papers_strip(approximate):

@@ -72,7 +72,8 @@ def test_growth_stops_when_the_web_would_intersect_itself(iterations, before):
             seen[s.shape[0]] = (s.P.copy(), s.appro_ids.copy())  # last state at each size
     from solver import meshcheck
     assert s.stopped is not None
-    assert events[-1][0] == "stopped" and "intersects itself" in s.stopped
+    assert events[-1][0] == "stopped"
+    assert "intersects itself" in s.stopped or "folds over" in s.stopped
     assert f"kept the {s.P.shape[0]} rows" in s.stopped
     # the kept web is the one that passed the last check, not the folded web
     # cut back to that many rows (later rounds move the earlier rows too)
@@ -83,6 +84,25 @@ def test_growth_stops_when_the_web_would_intersect_itself(iterations, before):
     assert folded > s.P.shape[0]
     if iterations:
         assert np.abs(seen[folded][0][:s.P.shape[0]] - P_clean).max() > 1e-6
-    from solver.session import _inner_pairs
+    from solver.session import _inner_pairs, _inner_quads
     assert len(_inner_pairs(meshcheck.self_intersections(s.P), *s.P.shape[:2])) == 0
+    assert len(_inner_quads(meshcheck.flipped_faces(s.P), *s.P.shape[:2])) == 0
     assert s.P.shape[0] < 63
+
+
+def test_a_fold_without_crossings_is_a_fault():
+    """An inner vertex pushed past its neighbour flips two quads: their
+    triangles share vertices, so no crossing test sees the fold, but growth
+    must stop on it (an AGG web from curve5 folds so at 32 rows)."""
+    from solver import meshcheck
+    from solver.session import Settings, WebSession
+
+    m = n = 7
+    r, c = np.meshgrid(np.arange(m), np.arange(n), indexing="ij")
+    P = np.stack([c + 0.5 * r, r * np.sqrt(3) / 2, 0.02 * (c - 3.0) ** 2], axis=-1)
+    assert WebSession(P, Settings(kind="GGG"), np.arange(n), P[0].copy())._inner_fault() is None
+    Q = P.copy()
+    Q[3, 3] += (1.3, 0.0, 0.05)
+    assert len(meshcheck.self_intersections(Q)) == 0 and len(meshcheck.flipped_faces(Q)) == 2
+    fault = WebSession(Q, Settings(kind="GGG"), np.arange(n), Q[0].copy())._inner_fault()
+    assert fault == "the web folds over near row 3 (quad 15 is flipped)"
