@@ -183,3 +183,34 @@ def test_a_self_intersecting_web_is_warned_about(tmp_path):
     S.objio.write_web_obj(str(clean), P, "GGG")
     assert bpy.ops.gridshell.import_web(filepath=str(clean)) == {"FINISHED"}
     assert "self-intersection:" not in bpy.context.active_object.gridshell.warning
+
+
+def test_propagate_stops_on_a_crossing_and_keeps_the_clean_web(tmp_path):
+    """Growth that would wrap a web round a tight cylinder onto itself stops
+    with a panel warning, and the mesh shows the web of the last clean check
+    (no inner crossings or flipped quads), consistent with its stored state."""
+    import importlib.util
+    from pathlib import Path
+
+    S = solver()
+    # the repository's closed-form webs, loaded by path so that the
+    # repository's own solver package never shadows the installed one
+    spec = importlib.util.spec_from_file_location(
+        "gs_analytic", Path(__file__).resolve().parents[1] / "analytic.py")
+    analytic = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(analytic)
+    P = analytic.cylinder_ggg(3, 10, h=0.1, radius=0.5)
+    src = tmp_path / "rolled.obj"
+    S.objio.write_web_obj(str(src), P, "GGG")
+    assert bpy.ops.gridshell.import_web(filepath=str(src)) == {"FINISHED"}
+    web = bpy.context.active_object
+    web.gridshell.iterations = 0  # propagation only: it wraps round at ~27 rows
+    assert bpy.ops.gridshell.propagate(rows=40) == {"FINISHED"}
+    rows = web.gridshell.rows
+    assert 10 < rows < 43
+    check_consistent(web, rows, 10)
+    assert "growth stopped:" in web.gridshell.warning
+    assert f"kept the {rows} rows" in web.gridshell.warning
+    Q = web_array(web)
+    assert len(S.session._inner_pairs(S.meshcheck.self_intersections(Q), rows, 10)) == 0
+    assert len(S.session._inner_quads(S.meshcheck.flipped_faces(Q), rows, 10)) == 0
