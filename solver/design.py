@@ -286,9 +286,9 @@ def run(design: dict, log=None):
     tol = d["tolerance"]
     report = dict(ev.as_dict())
     # flipped quads and crossing quad pairs of the whole web, boundary
-    # included (growth only stops on inner crossings): a fold along a
-    # guided column satisfies every per-vertex constraint, so E_c alone
-    # does not show it
+    # included (growth stops only on faults of the inner part): a fold
+    # along a guided column satisfies every per-vertex constraint, so E_c
+    # alone does not show it
     checks = MC.check_web(s.P)
     report.update({
         "checks": checks,
