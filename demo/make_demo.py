@@ -147,7 +147,7 @@ def main(argv=None):
         if bad:
             raise SystemExit(f"demo: the {kind} web has warnings: {'; '.join(bad)}")
         web.data.materials.append(material(f"{kind} web", (0.85, 0.85, 0.85, 1)))
-        assert bpy.ops.gridshell.extract_slats(every=2, width=0.06, thickness=0.01) == {"FINISHED"}
+        assert bpy.ops.gridshell.extract_slats(every=2, width=0.03, thickness=0.01) == {"FINISHED"}
         slat_mat = material(f"{kind} slats", COLOURS[kind])
         for ob in bpy.data.collections[f"{web.name} Slats"].objects:
             ob.data.materials.append(slat_mat)
