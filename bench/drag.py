@@ -14,7 +14,9 @@ Prints one JSON object (``--json``) or a table:
   of the isometric energy (Eq. 24, :mod:`solver.iso`) on the same 42 x 36 web
   with the same solver infrastructure (same drag, same back end), the two
   drags' moves interleaved so that both see the same machine speed;
-* ``iteration_parts_ms``: for both energies, the mean ``assembly`` and
+* ``iso_speedup_by_size``: the same ratio on the 20 x 20 web too, where the
+  shared factorization is cheap;
+* ``iteration_parts_ms``: for both energies (42 x 36), the mean ``assembly`` and
   ``solve`` (factorization and triangular solves) time of one iteration.
 
 Solver only, no ``bpy``. Timing is single-threaded BLAS
@@ -107,10 +109,13 @@ def main(argv=None):
         t, _ = drag_times(P, a.moves)
         out["drag_update_ms"][key] = round(1e3 * float(np.median(t)), 3)
         info[key] = src
-    P = webs["42x36"][0]
-    # interleaved, so that a drift of the machine's speed hits both alike
-    (full, df), (iso, di) = drag_times(P, a.moves, isometric=(False, True))
-    out["iso_speedup"] = round(float(np.median(full) / np.median(iso)), 3)
+    # interleaved, so that a drift of the machine's speed hits both alike;
+    # "iso_speedup" is the 42 x 36 web's, the issue's figure
+    out["iso_speedup_by_size"] = {}
+    for key, (P, _) in webs.items():
+        (full, df), (iso, di) = drag_times(P, a.moves, isometric=(False, True))
+        out["iso_speedup_by_size"][key] = round(float(np.median(full) / np.median(iso)), 3)
+    out["iso_speedup"] = out["iso_speedup_by_size"]["42x36"]
     # where an iteration's time goes (means over the drag): the energy's own
     # assembly and the shared factorization + solve
     out["iteration_parts_ms"] = {
