@@ -3,9 +3,11 @@
 Our dense kernels are small (batched 12x12 and 21x21 blocks, a banded
 Cholesky of bandwidth ~200): a second BLAS thread gains little on an idle
 machine, and on a busy one (Blender's UI, other processes, a 2-core CI box)
-OpenBLAS's spinning threads make the same call 10-100x slower (measured:
-a 42x36 banded factorization took 0.5 ms single-threaded and 140-500 ms with
-two threads on a loaded machine). ``threadpoolctl`` (bundled with the
+OpenBLAS's spinning threads make the same call several times slower
+(measured on the 2-core CI machine: the 42x36 banded factorization takes
+12 ms with one thread and 18 ms with two when idle; with one other busy
+process, 12 ms and 43 ms; earlier, on a loaded machine, two threads took
+140-500 ms). ``threadpoolctl`` (bundled with the
 extension as a pure-Python wheel) sets the limit for the duration of a
 ``with blas_threads():`` block only, so other code keeps its settings.
 Set ``GRIDSHELL_BLAS_THREADS`` to change the limit (0: leave BLAS alone).
