@@ -82,8 +82,10 @@ def test_growth_stops_when_the_web_would_intersect_itself(iterations, before):
     np.testing.assert_array_equal(s.appro_ids, ids_clean)
     folded = max(seen)
     assert folded > s.P.shape[0]
-    if iterations:
-        assert np.abs(seen[folded][0][:s.P.shape[0]] - P_clean).max() > 1e-6
+    if iterations:  # the folded web's copy of the kept rows (they are its last rows if before)
+        k = s.P.shape[0]
+        same_rows = seen[folded][0][-k:] if before else seen[folded][0][:k]
+        assert np.abs(same_rows - P_clean).max() > 1e-6
     from solver.session import _inner_pairs, _inner_quads
     assert len(_inner_pairs(meshcheck.self_intersections(s.P), *s.P.shape[:2])) == 0
     assert len(_inner_quads(meshcheck.flipped_faces(s.P), *s.P.shape[:2])) == 0
