@@ -7,6 +7,7 @@ import numpy as np
 import bpy
 from bpy.props import FloatProperty, IntProperty
 
+from ..solver import fabricate as FB
 from ..solver import slats as SL
 from ..solver import web as W
 from . import webmesh, webstate
@@ -65,6 +66,7 @@ class GRIDSHELL_OT_extract_slats(bpy.types.Operator):
         except Exception as exc:  # noqa: BLE001
             self.report({"ERROR"}, error_line(exc))
             return {"CANCELLED"}
+        overlap = overlap_warning(P, web.gridshell.kind, self.every, width)
         coll = webmesh.owned_collection(context, web, f"{web.name} Slats", MARK)
         made = []
         for fam in W.FAMILIES:
@@ -83,4 +85,25 @@ class GRIDSHELL_OT_extract_slats(bpy.types.Operator):
         total = sum(s.length for f in W.FAMILIES for s in slats[f])
         self.report({"INFO"}, f"extracted slats of '{web.name}' into '{coll.name}': "
                               f"{', '.join(made)}; total length {total:.3f}")
+        if overlap:
+            self.report({"WARNING"}, overlap)
         return {"FINISHED"}
+
+
+def overlap_warning(P, kind, every, width) -> str:
+    """The warning when slats of this width overlap their neighbours (the
+    fabrication check's spacing, :func:`solver.fabricate.slat_spacing`),
+    else "". Extract Slats still makes them: they are a preview, and Export
+    Fabrication refuses the width."""
+    m, n, _ = P.shape
+    try:
+        lines = SL.kept_lines(m, n, every)
+        tang = [f for f in W.FAMILIES if W.KINDS[kind][f] == "G"]
+        spacing = FB.slat_spacing(P, lines, {}, every, tang)
+    except Exception:  # noqa: BLE001 - a warning must never lose the slats
+        return ""
+    if np.isfinite(spacing) and width >= spacing:
+        return (f"slats {width:.4g} wide overlap: the tangential slats are {spacing:.4g} apart "
+                "at the closest; use a smaller width or a larger Every (Export Fabrication "
+                "refuses this width)")
+    return ""

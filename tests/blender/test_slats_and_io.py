@@ -2,13 +2,14 @@
 from __future__ import annotations
 
 import json
+import sys
 
 import numpy as np
 import pytest
 
 import bpy
 
-from gs_helpers import ARC, attribute, build, check_consistent, configure, coords, datablock_counts, \
+from gs_helpers import ARC, MODULE, attribute, build, check_consistent, configure, coords, datablock_counts, \
     make_curve, solver, stored_P, web_array
 
 
@@ -214,3 +215,22 @@ def test_propagate_stops_on_a_crossing_and_keeps_the_clean_web(tmp_path):
     Q = web_array(web)
     assert len(S.session._inner_pairs(S.meshcheck.self_intersections(Q), rows, 10)) == 0
     assert len(S.session._inner_quads(S.meshcheck.flipped_faces(Q), rows, 10)) == 0
+
+
+def test_extract_slats_warns_when_slats_overlap(capfd):
+    """Slats wider than their spacing are still made (a preview), with a
+    warning naming the spacing; narrower ones get none."""
+    web = build(curve=make_curve(), kind="AAG", rows=8, cols=16)
+    P = stored_P(web)
+    S = solver()
+    lines = S.slats.kept_lines(8, 16, 1)
+    spacing = S.fabricate.slat_spacing(P, lines, {}, 1, ["V"])  # AAG: V is the geodesic family
+    warn = sys.modules[f"{MODULE}.operators.extract_slats"].overlap_warning
+    assert warn(P, "AAG", 1, 0.5 * spacing) == ""
+    msg = warn(P, "AAG", 1, 1.1 * spacing)
+    assert f"{spacing:.4g} apart" in msg and "Export Fabrication refuses" in msg
+    capfd.readouterr()
+    assert bpy.ops.gridshell.extract_slats(width=1.1 * spacing) == {"FINISHED"}
+    printed = capfd.readouterr()  # background Blender prints operator reports
+    assert f"Warning: {msg}" in printed.out + printed.err
+    assert len(bpy.data.collections["Arc Web Slats"].objects) == 3
