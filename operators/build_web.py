@@ -127,6 +127,9 @@ def make_build_job(context, faces=None):
         job.finish_message = "built " + webstate.summary(o)
         for note in notes:
             job.finish_message += f"; note: {note}"
+        if session.stopped:
+            job.finish_message += f"; {session.stopped}"
+            job.finish_level = "WARNING"
 
     def fail(ctx, job):
         o = job.obj()

@@ -19,6 +19,9 @@ def make_propagate_job(context, rows: int):
         webstate.store(o, session, reset=False)
         webstate.evaluate_and_show(o, session, job.seconds)
         job.finish_message = f"added {session.shape[0] - m0} rows: " + webstate.summary(o)
+        if session.stopped:
+            job.finish_message += f"; {session.stopped}"
+            job.finish_level = "WARNING"
 
     return runner.Job(obj.name, session, session.grow_steps(rows), total=rows, unit="row",
                       label="Propagate", faces=obj.gridshell.faces, finish=finish,

@@ -65,6 +65,9 @@ class Job:
         self.last = None
         self.t0 = time.perf_counter()
         self.finish_message = label
+        #: report level of finish_message: a finish callback sets "WARNING"
+        #: when the job ended short of what was asked (growth stopped)
+        self.finish_level = "INFO"
         self.P0 = session.P.copy()  # the web before the job (restored on failure)
 
     # -------------------------------------------------------------- stepping
@@ -151,7 +154,7 @@ def run_sync(op, context, job: Job):
         op.report({"ERROR"}, error_line(exc))
         return {"CANCELLED"}
     job.finish_cb(context, job)
-    op.report({"INFO"}, job.finish_message)
+    op.report({job.finish_level}, job.finish_message)
     return {"FINISHED"}
 
 
@@ -204,7 +207,7 @@ def modal_event(op, context, event):
             if done:
                 _cleanup(op, context)
                 job.finish_cb(context, job)
-                op.report({"INFO"}, job.finish_message)
+                op.report({job.finish_level}, job.finish_message)
                 return {"FINISHED"}
             context.window_manager.progress_update(int(100 * job.progress))
             _status(context, job.status_text())

@@ -239,3 +239,16 @@ def test_guide_far_from_tangent_is_warned_about():
     web = build(curve=bpy.data.objects["Arc"], guide=make_curve("Good", pts=good), kind="AGG")
     assert web.gridshell.rows == 6  # a web the check can judge (4 rows at least)
     assert "Fig. 19" not in web.gridshell.warning
+
+
+def test_build_that_stops_early_reports_a_warning(capfd):
+    """A guide leaving ARC along +y folds the first strip by row 6: Build Web
+    keeps the last clean web and its report is a warning saying so."""
+    folding = [(0, 0, 0), (0.0, 0.3, 0.3), (0.0, 0.5, 0.7), (0.0, 0.55, 1.2)]
+    capfd.readouterr()
+    web = build(curve=make_curve(), guide=make_curve("G", pts=folding), kind="AGG")
+    printed = capfd.readouterr()
+    assert web.gridshell.rows < 6
+    report = [l for l in (printed.out + printed.err).splitlines() if l.startswith("Warning: built")]
+    assert len(report) == 1 and "growth stopped:" in report[0] and "folds over" in report[0]
+    assert "growth stopped:" in web.gridshell.warning

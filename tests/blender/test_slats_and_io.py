@@ -186,7 +186,7 @@ def test_a_self_intersecting_web_is_warned_about(tmp_path):
     assert "self-intersection:" not in bpy.context.active_object.gridshell.warning
 
 
-def test_propagate_stops_on_a_crossing_and_keeps_the_clean_web(tmp_path):
+def test_propagate_stops_on_a_crossing_and_keeps_the_clean_web(tmp_path, capfd):
     """Growth that would wrap a web round a tight cylinder onto itself stops
     with a panel warning, and the mesh shows the web of the last clean check
     (no inner crossings or flipped quads), consistent with its stored state."""
@@ -206,8 +206,15 @@ def test_propagate_stops_on_a_crossing_and_keeps_the_clean_web(tmp_path):
     assert bpy.ops.gridshell.import_web(filepath=str(src)) == {"FINISHED"}
     web = bpy.context.active_object
     web.gridshell.iterations = 0  # propagation only: it wraps round at ~27 rows
+    capfd.readouterr()
     assert bpy.ops.gridshell.propagate(rows=40) == {"FINISHED"}
     rows = web.gridshell.rows
+    # the operator's own report is a warning that says why (background
+    # Blender prints reports), not only the panel
+    printed = capfd.readouterr()
+    report = [l for l in (printed.out + printed.err).splitlines() if l.startswith("Warning: added")]
+    assert len(report) == 1 and f"added {rows - 3} rows" in report[0]
+    assert "growth stopped:" in report[0]
     assert 10 < rows < 43
     check_consistent(web, rows, 10)
     assert "growth stopped:" in web.gridshell.warning
