@@ -284,7 +284,7 @@ class WebSession:
         self.stopped = (f"growth stopped: at {m} rows {fault}; kept the {self.shape[0]} rows of "
                         "the last clean check. Change the first strip (side, width, tilt), "
                         "steer with a guide curve or grow fewer rows")
-        self.status = "self_intersection"
+        self.status = "growth stopped"
 
     def grow(self, rows: int):
         return list(self.grow_steps(rows))
