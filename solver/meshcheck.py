@@ -31,19 +31,42 @@ import numpy as np
 from . import web as W
 
 
+#: Quads on either side whose normals orient a strip's quad (see
+#: :func:`_strip_flipped`): a fold of up to 2 * STRIP_WINDOW - 1 quads is seen.
+STRIP_WINDOW = 3
+
+
 def reference_normals(P):
     """Orientation reference (m, n, 3), unit: c_V x c_U at the interior
-    vertices, copied outwards to the boundary rows and columns. A web with
-    no interior vertex (a 2-row strip) uses the mean quad normal everywhere."""
+    vertices, copied outwards to the boundary rows and columns. Needs an
+    interior vertex (for a strip see :func:`_strip_flipped`)."""
     P = np.asarray(P, float)
     m, n, _ = P.shape
     if m < 3 or n < 3:
-        q = np.cross(P[:-1, 1:] - P[:-1, :-1], P[1:, :-1] - P[:-1, :-1]).reshape(-1, 3).sum(axis=0)
-        return np.broadcast_to(q / max(np.linalg.norm(q), 1e-300), P.shape).copy()
+        raise ValueError(f"a {m} x {n} web has no interior vertex")
     ref = np.cross(P[1:-1, 2:] - P[1:-1, :-2], P[2:, 1:-1] - P[:-2, 1:-1])
     ref = np.pad(ref, ((1, 1), (1, 1), (0, 0)), mode="edge")
     L = np.linalg.norm(ref, axis=-1, keepdims=True)
     return np.divide(ref, L, out=np.zeros_like(ref), where=L > 0)
+
+
+def _strip_flipped(nf, Q):
+    """A strip's (one row or column of quads) flipped triangles: those whose
+    normal points against the summed unit normals of the STRIP_WINDOW quads
+    on either side. One mean normal for the whole strip, as before, called
+    every quad at the far end of a strip that twists by more than 90
+    degrees flipped (curve5's first strip turns by 165). nf: (2Q, 3)
+    triangle normals, quad q's at q and Q + q (:func:`solver.web.tri_faces`)."""
+    qn = nf[:Q] + nf[Q:]
+    L = np.linalg.norm(qn, axis=1, keepdims=True)
+    qn = np.divide(qn, L, out=np.zeros_like(qn), where=L > 0)
+    c = np.concatenate([np.zeros((1, 3)), np.cumsum(qn, axis=0)])
+    j = np.arange(Q)
+    lo, hi = np.maximum(j - STRIP_WINDOW, 0), np.minimum(j + STRIP_WINDOW + 1, Q)
+    ref = c[hi] - c[lo] - qn  # the window without the quad itself
+    ref = np.concatenate([ref, ref])
+    has = np.einsum("ij,ij->i", ref, ref) > 0  # a lone quad has nothing to disagree with
+    return has & (np.einsum("ij,ij->i", nf, ref) <= 0)
 
 
 def flipped_faces(P):
@@ -53,11 +76,14 @@ def flipped_faces(P):
     T = W.tri_faces(m, n)
     X = P.reshape(-1, 3)
     nf = np.cross(X[T[:, 1]] - X[T[:, 0]], X[T[:, 2]] - X[T[:, 0]])
-    R = reference_normals(P).reshape(-1, 3)
-    ref = R[T].sum(axis=1)
     e = np.linalg.norm(np.diff(P, axis=1), axis=-1).mean()
     area2 = np.linalg.norm(nf, axis=1)
-    bad = (np.einsum("ij,ij->i", nf, ref) <= 0) | (area2 < 1e-12 * e * e)
+    if m < 3 or n < 3:
+        flipped = _strip_flipped(nf, (m - 1) * (n - 1))
+    else:
+        ref = reference_normals(P).reshape(-1, 3)[T].sum(axis=1)
+        flipped = np.einsum("ij,ij->i", nf, ref) <= 0
+    bad = flipped | (area2 < 1e-12 * e * e)
     q = np.nonzero(bad)[0] % ((m - 1) * (n - 1))
     return np.unique(q)
 

@@ -422,11 +422,25 @@ def test_cli_missing_file_and_out(tmp_path):
     assert r.returncode == 2 and "--out" in r.stderr
 
 
-def test_flipped_faces_on_a_two_row_strip():
-    """A strip has no interior vertex: the mean quad normal is the reference."""
+@pytest.mark.parametrize("turn", [0.0, 1.0, 2.9])
+def test_flipped_faces_on_a_two_row_strip(turn):
+    """A strip has no interior vertex: its reference normals come from local
+    differences, so a strip that twists (here by ``turn`` radians end to
+    end, as curve5's first strip does by 165 degrees) has no flipped quad,
+    and one vertex folded across the strip flips its quads."""
     from solver import meshcheck
-    P = an.plane_web(2, 6)
+    n = 12
+    t = np.linspace(0.0, 1.0, n)
+    a = turn * t  # the strip's rung turns about its centre line
+    P = np.stack([np.stack([t, np.zeros(n), np.zeros(n)], axis=-1),
+                  np.stack([t, 0.1 * np.cos(a), 0.1 * np.sin(a)], axis=-1)])
     assert len(meshcheck.flipped_faces(P)) == 0
     Q = P.copy()
-    Q[1, 3] = 2 * Q[0, 3] - Q[1, 3]  # fold one vertex of row 1 across row 0
-    assert len(meshcheck.flipped_faces(Q)) > 0
+    Q[1, 6] = 2 * Q[0, 6] - Q[1, 6]  # fold one vertex of row 1 across row 0
+    assert 5 in meshcheck.flipped_faces(Q) or 6 in meshcheck.flipped_faces(Q)
+    # the same strip as two columns (quads run down the rows)
+    QT = np.ascontiguousarray(Q.transpose(1, 0, 2))
+    assert len(meshcheck.flipped_faces(np.ascontiguousarray(P.transpose(1, 0, 2)))) == 0
+    assert len(meshcheck.flipped_faces(QT)) > 0
+    assert len(meshcheck.flipped_faces(an.plane_web(2, 6))) == 0
+    assert len(meshcheck.flipped_faces(an.plane_web(2, 2))) == 0  # a lone quad
