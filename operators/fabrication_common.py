@@ -19,16 +19,12 @@
 """
 from __future__ import annotations
 
-import os
-import shutil
-import tempfile
-
 import numpy as np
 
 import bpy
 from bpy.props import EnumProperty, FloatProperty, IntProperty, StringProperty
 
-from ..solver import cutfiles
+from ..solver import cutfiles, outdir
 from ..solver import fabricate as FAB
 from ..solver.errors import InputError
 from . import webstate
@@ -125,39 +121,12 @@ def compute(context, web, params):
 
 
 def write_files(directory: str, texts: dict) -> str:
-    """Write ``texts`` ({name: text}) into ``directory`` (created when its
-    parent exists): every file goes to a temporary folder inside it first and
-    is moved into place only when all were written. Returns the absolute
-    directory; InputError (one line) and nothing left behind otherwise."""
+    """Write ``texts`` ({name: text}) into ``directory`` (Blender's // paths
+    allowed), all or nothing (:func:`solver.outdir.write`). Returns the
+    absolute directory; InputError (one line) otherwise."""
     if not directory:
         raise InputError("no output directory: choose a directory to export into")
-    out = os.path.abspath(bpy.path.abspath(directory))
-    if os.path.exists(out) and not os.path.isdir(out):
-        raise InputError(f"cannot write into {directory!r}: it is a file, not a directory")
-    parent = os.path.dirname(out)
-    if not os.path.isdir(parent):
-        raise InputError(f"cannot write into {directory!r}: directory {parent!r} does not exist")
-    created = not os.path.exists(out)
-    tmp = None
-    try:
-        os.makedirs(out, exist_ok=True)
-        tmp = tempfile.mkdtemp(prefix=".fabricate-", dir=out)
-        for name, text in texts.items():
-            with open(os.path.join(tmp, name), "w", encoding="utf-8", newline="\n") as fh:
-                fh.write(text)
-        for name in texts:
-            os.replace(os.path.join(tmp, name), os.path.join(out, name))
-    except OSError as exc:
-        if tmp is not None:
-            shutil.rmtree(tmp, ignore_errors=True)
-            tmp = None
-        if created:
-            shutil.rmtree(out, ignore_errors=True)
-        raise InputError(f"cannot write into {directory!r}: {exc.strerror or exc}") from None
-    finally:
-        if tmp is not None:
-            shutil.rmtree(tmp, ignore_errors=True)
-    return out
+    return outdir.write(bpy.path.abspath(directory), texts)
 
 
 def all_texts(fab, P) -> dict:

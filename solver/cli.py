@@ -99,20 +99,12 @@ def _fabricate_parser(sub):
 
 
 def cmd_fabricate(args) -> int:
-    import shutil
-    import tempfile
-
-    from . import cutfiles
+    from . import cutfiles, outdir
     from .fabricate import fabricate
 
     if not args.out:
         raise InputError("no output directory: give --out DIR")
-    out = os.path.abspath(args.out)
-    if os.path.exists(out) and not os.path.isdir(out):
-        raise InputError(f"--out {args.out!r} is a file, not a directory")
-    parent = os.path.dirname(out)
-    if not os.path.isdir(parent):
-        raise InputError(f"cannot write into {args.out!r}: directory {parent!r} does not exist")
+    outdir.check(args.out)  # before the work, so that a bad --out fails at once
     P, header = objio.read_web_obj(args.web, cols=args.cols, kind=args.kind)
     kind = args.kind or header.get("kind")
     if not kind:
@@ -120,19 +112,7 @@ def cmd_fabricate(args) -> int:
     fab = fabricate(P, kind, every=args.every, trim=args.trim, width=args.width,
                     thickness=args.thickness, material=args.material, unit_scale=args.unit_scale,
                     shift=args.shift)
-    texts = cutfiles.all_files(fab, P)  # everything built before anything is written
-    os.makedirs(out, exist_ok=True)
-    tmp = tempfile.mkdtemp(prefix=".fabricate-", dir=out)
-    try:
-        for name, text in texts.items():
-            with open(os.path.join(tmp, name), "w", encoding="utf-8", newline="\n") as fh:
-                fh.write(text)
-        for name in texts:
-            os.replace(os.path.join(tmp, name), os.path.join(out, name))
-    except OSError as exc:
-        raise InputError(f"cannot write into {args.out!r}: {exc.strerror or exc}") from None
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+    outdir.write(args.out, cutfiles.all_files(fab, P))  # everything built before anything is written
     if args.json:
         rep = fab.report()
         print(json.dumps(_jsonable({k: rep[k] for k in ("counts", "total_length", "worst_deviation",

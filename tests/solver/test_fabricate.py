@@ -444,3 +444,22 @@ def test_flipped_faces_on_a_two_row_strip(turn):
     assert len(meshcheck.flipped_faces(QT)) > 0
     assert len(meshcheck.flipped_faces(an.plane_web(2, 6))) == 0
     assert len(meshcheck.flipped_faces(an.plane_web(2, 2))) == 0  # a lone quad
+
+
+def test_outdir_writes_all_or_nothing(tmp_path):
+    """solver.outdir (shared by fabricate --out and Export Fabrication):
+    every file lands, or none does and a directory it created is gone."""
+    from solver import outdir
+    from solver.errors import InputError
+    out = tmp_path / "new"
+    assert outdir.write(str(out), {"a.txt": "1\n", "b.txt": "2\n"}) == str(out)
+    assert sorted(os.listdir(out)) == ["a.txt", "b.txt"] and (out / "b.txt").read_text() == "2\n"
+    bad = tmp_path / "bad"
+    with pytest.raises(InputError, match="cannot write into"):
+        outdir.write(str(bad), {"a.txt": "1\n", "sub/b.txt": "2\n"})  # no such subfolder
+    assert not bad.exists()
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(InputError, match="it is a file"):
+        outdir.check(str(tmp_path / "file"))
+    with pytest.raises(InputError, match="does not exist"):
+        outdir.check(str(tmp_path / "no" / "such"))
