@@ -79,11 +79,7 @@ def flat_mesh(name, verts, faces, slat_of, node, stress=None, allowable=None):
             "value", stress.astype(np.float32))
         col = me.color_attributes.new(STRESS_COLOR_ATTR, "FLOAT_COLOR", "POINT")
         col.data.foreach_set("color", webmesh.error_colors(stress / allowable, top=1.0).reshape(-1))
-        me.color_attributes.active_color = col
-        try:
-            me.color_attributes.render_color_index = me.color_attributes.active_color_index
-        except (AttributeError, TypeError):
-            pass
+        webmesh.show_colors(me, col)
     me.update()
     return me
 

@@ -125,12 +125,17 @@ def write_errors(me, vertex_error: np.ndarray) -> None:
             me.color_attributes.remove(col)
         col = me.color_attributes.new(ERROR_COLOR_ATTR, "FLOAT_COLOR", "POINT")
     col.data.foreach_set("color", error_colors(err).reshape(-1))
+    show_colors(me, col)
+    me.update()
+
+
+def show_colors(me, col) -> None:
+    """Make the colour attribute ``col`` the one shown and rendered."""
     me.color_attributes.active_color = col
     try:
         me.color_attributes.render_color_index = me.color_attributes.active_color_index
-    except (AttributeError, TypeError):
+    except (AttributeError, TypeError):  # not in every Blender version
         pass
-    me.update()
 
 
 def new_web_object(context, name: str, P: np.ndarray, faces: str):
