@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import sys
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -180,3 +181,22 @@ class RecordingLayout:
 
     def props(self):
         return [c[1] for c in self.calls if c[0] == "prop"]
+
+
+class ReportingStandIn(SimpleNamespace):
+    """Plays an operator instance in tests: keeps the given attributes and
+    records ``report`` calls as (kind, message) in ``reports``."""
+
+    def __init__(self, **kw):
+        super().__init__(reports=[], **kw)
+
+    def report(self, kind, message):
+        self.reports.append((next(iter(kind)), message))
+
+
+def view3d():
+    """(window, area, region, region_3d) of the default screen's 3D View."""
+    win = bpy.context.window
+    area = next(a for a in win.screen.areas if a.type == "VIEW_3D")
+    region = next(r for r in area.regions if r.type == "WINDOW")
+    return win, area, region, area.spaces.active.region_3d

@@ -10,7 +10,8 @@ import pytest
 
 import bpy
 
-from gs_helpers import GUIDE, MODULE, RecordingLayout, build, check_consistent, make_curve, stored_P, web_array
+from gs_helpers import (GUIDE, MODULE, RecordingLayout, ReportingStandIn, build, check_consistent, make_curve,
+                        stored_P, view3d, web_array)
 
 
 
@@ -23,22 +24,12 @@ def ev(type_, value="NOTHING", x=0.0, y=0.0, shift=False, ctrl=False):
                            shift=shift, ctrl=ctrl, alt=False, oskey=False)
 
 
-class StandIn(SimpleNamespace):
-    """Plays the operator instance (its properties and report)."""
+class StandIn(ReportingStandIn):
+    """Plays the drag operator instance (its properties and report)."""
 
     def __init__(self, **kw):
         props = dict(approximate=True, iterations=3, radius=60.0, vertex=-1, target=(0.0, 0.0, 0.0))
-        super().__init__(reports=[], **{**props, **kw})
-
-    def report(self, kind, message):
-        self.reports.append((next(iter(kind)), message))
-
-
-def view3d():
-    win = bpy.context.window
-    area = next(a for a in win.screen.areas if a.type == "VIEW_3D")
-    region = next(r for r in area.regions if r.type == "WINDOW")
-    return win, area, region, area.spaces.active.region_3d
+        super().__init__(**{**props, **kw})
 
 
 def override():

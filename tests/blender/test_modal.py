@@ -9,7 +9,8 @@ import pytest
 
 import bpy
 
-from gs_helpers import MODULE, build, check_consistent, datablock_counts, make_curve, web_array
+from gs_helpers import (MODULE, ReportingStandIn, build, check_consistent, datablock_counts, make_curve,
+                        view3d, web_array)
 
 
 def ops_module(name):
@@ -24,20 +25,15 @@ TIMER = event("TIMER")
 ESC = event("ESC", "PRESS")
 
 
-class StandIn(SimpleNamespace):
+class StandIn(ReportingStandIn):
     """Plays the operator instance: what modal() reads and calls."""
 
     def __init__(self, job):
-        super().__init__(_job=job, _timer=None, reports=[])
-
-    def report(self, kind, message):
-        self.reports.append((next(iter(kind)), message))
+        super().__init__(_job=job, _timer=None)
 
 
 def view3d_override():
-    win = bpy.context.window
-    area = next(a for a in win.screen.areas if a.type == "VIEW_3D")
-    region = next(r for r in area.regions if r.type == "WINDOW")
+    win, area, region, _ = view3d()
     return bpy.context.temp_override(window=win, area=area, region=region)
 
 
