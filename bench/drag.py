@@ -17,7 +17,11 @@ Prints one JSON object (``--json``) or a table:
 * ``iso_speedup_by_size``: the same ratio on the 20 x 20 web too, where the
   shared factorization is cheap;
 * ``iteration_parts_ms``: for both energies (42 x 36), the mean ``assembly`` and
-  ``solve`` (factorization and triangular solves) time of one iteration.
+  ``solve`` time of one iteration (for the full energy: factorization and
+  triangular solves; for the isometric one: the factorization of its
+  narrower system and the conjugate-gradient iterations that make its step
+  the exact Gauss-Newton one, :mod:`solver.iso`);
+* ``bandwidth``: the band of the factorized matrix of both (42 x 36).
 
 Solver only, no ``bpy``. Timing is single-threaded BLAS
 (``OPENBLAS_NUM_THREADS=1`` is set here unless already set).
@@ -122,6 +126,8 @@ def main(argv=None):
         name: {part: round(1e3 * d.solver.timing[part] / max(d.solver.nit, 1), 3)
                for part in ("assembly", "solve")}
         for name, d in (("full", df), ("iso", di))}
+    out["bandwidth"] = {name: getattr(d.solver.sys, "bw", None)
+                        for name, d in (("full", df), ("iso", di))}
     if a.json:
         print(json.dumps(out))
         return 0

@@ -17,6 +17,18 @@ they are unit-free and carry weight ``w_iso`` as E_c carries 1:
 
     E = w_iso E_iso + λ_target E_ver + λ_fair E_fair (+ λ_appro E_appro).
 
+The energy, its gradient and the Gauss-Newton system are exact; what differs
+from the full energy is how that system is solved. Fairness couples vertices
+two grid lines apart, which sets the band of the system. The factorized
+matrix takes fairness by a majorizer (:func:`majorized_fairness`) that couples
+only grid neighbours, so the quads are the only couplings across rows and the
+band is about half as wide (113 against 218 at 42 x 36: a quarter of the
+factorization work). A few conjugate-gradient iterations on the exact system,
+preconditioned by that factor, then recover the exact Gauss-Newton step
+(``PCG_ITERATIONS``; the majorized step alone lags in the directions only
+fairness resists). ``fair_hessian="exact"`` factorizes the exact system
+instead, for comparison.
+
 Eq. 24 drops E_appro; the drag tool keeps it unless the first strip's
 approximation is switched off (paper Fig. 13 a-b).
 
@@ -32,6 +44,7 @@ from __future__ import annotations
 import time
 
 import numpy as np
+import scipy.sparse as sp
 
 from . import energy as EN
 from . import linsys
@@ -44,6 +57,40 @@ ISO_WEIGHT = 1.0
 #: Polish: LM iterations and E_c tolerance.
 POLISH_ITERATIONS = 30
 POLISH_TOLERANCE = 1e-5
+#: Fairness in the isometric system matrix: "majorized" (neighbour couplings
+#: only, :func:`majorized_fairness`) or "exact" (its Gauss-Newton block).
+FAIR_HESSIAN = "majorized"
+#: Conjugate-gradient iterations on the exact system after the majorized
+#: solve. Measured on an isometric drag of an 11 x 11 cylinder web: with 0,
+#: 2 and 5, the energy 8 moves after the mouse stops is 46 %, 0.006 % and
+#: 0 % above the exact Gauss-Newton steps' (which have converged there).
+PCG_ITERATIONS = 2
+
+
+def majorized_fairness(m: int, n: int, w: float) -> sp.coo_matrix:
+    """An upper bound of the fairness Hessian (N x N, per coordinate) of an
+    m x n web with weight w that couples only grid neighbours.
+
+    A fairness residual d = 2 p_i - p_a - p_b (Eq. 8-9) couples p_a with p_b,
+    two grid lines apart. Since
+
+        |d|^2 = 2 |p_i - p_a|^2 + 2 |p_i - p_b|^2 - |p_b - p_a|^2,
+
+    the Laplacian of the edges (i, a) and (i, b) with weight 2 w bounds w |d|^2
+    from above (the difference w |p_b - p_a|^2 is never negative): a step with
+    it in place of w D^T D is shorter, never longer, in every direction that
+    only fairness resists, and the pattern loses the couplings two lines apart.
+    """
+    rows, cols, vals = [], [], []
+    for f in W.FAMILIES:
+        a, i, b = W.polyline_triples(m, n, f)
+        for e in (a, b):
+            rows += [i, e, i, e]
+            cols += [i, e, e, i]
+            vals += [np.full(i.size, 2.0 * w)] * 2 + [np.full(i.size, -2.0 * w)] * 2
+    N = m * n
+    return sp.coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                         shape=(N, N)).tocsr().tocoo()
 
 
 def diagonal_frame(X, quads):
@@ -91,12 +138,18 @@ class IsoSolver(OPT.Solver):
     """
 
     def __init__(self, problem: OPT.Problem, P0, w_iso: float = ISO_WEIGHT, reference=None,
-                 rule: str = "gn", backend: str = "auto", **kw):
+                 rule: str = "gn", backend: str = "auto", fair_hessian: str | None = None,
+                 pcg_iterations: int | None = None, **kw):
         if W.check_kind(problem.kind) != "GGG":
             raise InputError(f"isometric editing is for GGG webs, not {problem.kind}")
         if not (np.isfinite(w_iso) and w_iso > 0):
             raise InputError(f"the isometry weight must be positive, not {w_iso}")
+        fair_hessian = FAIR_HESSIAN if fair_hessian is None else fair_hessian
+        if fair_hessian not in ("majorized", "exact"):
+            raise ValueError(f"fair_hessian must be 'majorized' or 'exact', not {fair_hessian!r}")
         self.w_iso = float(w_iso)
+        self.fair_hessian = fair_hessian
+        self.pcg_iterations = int(PCG_ITERATIONS if pcg_iterations is None else pcg_iterations)
         self.quads = W.quad_faces(problem.m, problem.n)
         self._reference = reference
         kw.pop("energy", None)
@@ -113,9 +166,14 @@ class IsoSolver(OPT.Solver):
         self.ref = diagonal_frame(ref, self.quads)
         q = self.quads
         a, b = linsys.stencil_pairs(q)
-        H = self.H_lin
+        H = self._system_linear()
         pairs = (np.concatenate([a, H.row]), np.concatenate([b, H.col]))
         self.sys = linsys.make_system(self.problem.m, self.problem.n, pairs, backend)
+        if self.fair_hessian == "majorized" and not hasattr(self.sys, "csr"):
+            # PCG needs products with the stored matrix (block storage back
+            # ends); the others factorize the exact system
+            self.fair_hessian = "exact"
+            return self._build_system(backend)
         Q = q.shape[0]
         Sa = np.repeat(q[:, :, None], 4, axis=2)
         Sb = np.repeat(q[:, None, :], 4, axis=1)
@@ -127,6 +185,26 @@ class IsoSolver(OPT.Solver):
         self.dof_local = (3 * q[:, :, None] + np.arange(3)).reshape(Q, -1)
         if self.guide_ids.size:
             self.idx_guide = self.sys.block_index(self.guide_ids, self.guide_ids)
+
+    def _system_linear(self) -> sp.coo_matrix:
+        """The linear terms' Hessian in the system matrix (N x N, per
+        coordinate): H_lin, or with fairness majorized (module docstring)."""
+        if self.fair_hessian == "exact":
+            return self.H_lin
+        pb = self.problem
+        R = self.A_lin[self._n_fair:]  # approximation, targets, guide start
+        w = self.sw_lin[self._n_fair:] ** 2
+        H = majorized_fairness(pb.m, pb.n, self.w_fair) + R.T @ sp.diags(w) @ R
+        return H.tocoo()
+
+    def _refresh_linear(self):
+        H = self._system_linear()
+        # exact minus factorized (per coordinate): what PCG adds back
+        self._fair_correction = (None if self.fair_hessian == "exact"
+                                 else (self.H_lin.tocsr() - H.tocsr()).tocsr())
+        li = self.sys.block_index(H.row, H.col)  # (nnz, 3, 3)
+        self.data_lin = np.bincount(li.ravel(), weights=(H.data[:, None, None] * np.eye(3)).ravel(),
+                                    minlength=self.sys.size + 1)
 
     def _residuals(self, X, aux, jac=True):
         c = np.sqrt(self.w_iso)
@@ -158,10 +236,41 @@ class IsoSolver(OPT.Solver):
         data, rhs, g, ga = self._assemble(mu_p, mu_a)
         t1 = time.perf_counter()
         dp = self.sys.solve(data, rhs)
+        if self._fair_correction is not None and self.pcg_iterations > 0:
+            dp = self._pcg(data, rhs, dp)
         t2 = time.perf_counter()
         self.timing["assembly"] += t1 - t0
         self.timing["solve"] += t2 - t1
         return dp.reshape(-1, 3), np.zeros_like(self.aux), g, ga
+
+    def _pcg(self, data, rhs, x):
+        """Conjugate gradients on the exact system (factorized matrix plus the
+        fairness correction) from x, preconditioned by the factor of the last
+        solve; ``pcg_iterations`` iterations, fewer if the residual vanishes."""
+        A = self.sys.csr(data)
+        C = self._fair_correction
+
+        def mul(p):
+            return A @ p + (C @ p.reshape(-1, 3)).ravel()
+
+        r = rhs - mul(x)
+        z = self.sys.solve_again(r)
+        p, rz = z.copy(), float(r @ z)
+        for _ in range(self.pcg_iterations):
+            if not rz > 0.0:  # converged (or breakdown): keep x
+                break
+            Ap = mul(p)
+            pAp = float(p @ Ap)
+            if not pAp > 0.0:
+                break
+            a = rz / pAp
+            x = x + a * p
+            r = r - a * Ap
+            z = self.sys.solve_again(r)
+            rz_new = float(r @ z)
+            p = z + (rz_new / rz) * p
+            rz = rz_new
+        return x
 
     # ------------------------------------------------------------- reporting
     def iso_deviation(self, X=None) -> dict:

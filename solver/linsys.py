@@ -292,6 +292,34 @@ class _BlockStorage(_Base):
         vj, kj = np.divmod(np.asarray(J, np.int64), 3)
         return self._index(self.pos[vi], self.pos[vj], ki, kj)
 
+    def _symmetric_entries(self):
+        """Every entry of the full symmetric matrix as (I, J, slot), I and J
+        in position-dof order: the stored lower entries and their mirrors."""
+        pat = self.pat
+        k = np.arange(3)
+        I = (3 * pat.pu[:, None, None] + k[:, None] + 0 * k).reshape(-1)
+        J = (3 * pat.pv[:, None, None] + 0 * k[:, None] + k).reshape(-1)
+        slot = np.arange(self.size)
+        keep = ~((pat.pu == pat.pv)[:, None, None] & (k[:, None] < k[None, :])).reshape(-1)
+        I, J, slot = I[keep], J[keep], slot[keep]
+        off = I != J
+        return (np.concatenate([I, J[off]]), np.concatenate([J, I[off]]),
+                np.concatenate([slot, slot[off]]))
+
+    def csr(self, data: np.ndarray) -> sp.csr_matrix:
+        """The stored matrix as a full symmetric CSR matrix in dof order (3N x 3N),
+        for products with it; the structure is built at the first call, later
+        calls only gather ``data``."""
+        if getattr(self, "_csr_src", None) is None:
+            I, J, slot = self._symmetric_entries()
+            I, J = self.pdof[I], self.pdof[J]
+            o = np.lexsort((J, I))
+            self._csr_src = slot[o]
+            self._csr_indices = J[o].astype(np.int32)
+            self._csr_indptr = np.searchsorted(I[o], np.arange(self.ndof + 1)).astype(np.int32)
+        return sp.csr_matrix((data[self._csr_src], self._csr_indices, self._csr_indptr),
+                             shape=(self.ndof, self.ndof))
+
 
 def band_order(m: int, n: int, pairs) -> np.ndarray:
     """The grid ordering (vertex -> position) with the narrowest band for the
@@ -652,17 +680,7 @@ class NDSuperLUSystem(_BlockStorage):
     def __init__(self, m: int, n: int, pairs, leaf: int = 48):
         _, _, pos = _nd_positions(m, n, leaf)
         self._init_storage(m, n, pairs, pos)
-        pat = self.pat
-        k = np.arange(3)
-        I = (3 * pat.pu[:, None, None] + k[:, None] + 0 * k).reshape(-1)
-        J = (3 * pat.pv[:, None, None] + 0 * k[:, None] + k).reshape(-1)
-        slot = np.arange(self.size)
-        keep = ~((pat.pu == pat.pv)[:, None, None] & (k[:, None] < k[None, :])).reshape(-1)
-        I, J, slot = I[keep], J[keep], slot[keep]
-        # full symmetric CSC: lower entries and their mirrors
-        I2 = np.concatenate([I, J[I != J]])
-        J2 = np.concatenate([J, I[I != J]])
-        s2 = np.concatenate([slot, slot[I != J]])
+        I2, J2, s2 = self._symmetric_entries()  # full symmetric CSC
         o = np.lexsort((I2, J2))
         self.rows, self.src = I2[o], s2[o]
         self.indptr = np.searchsorted(J2[o], np.arange(self.ndof + 1))

@@ -125,3 +125,67 @@ def test_iso_solver_lm_and_run():
     res = s.run(10, tolerance=0.0)
     assert res.history and all(r["accepted"] for r in res.history[:-1])
     assert s._E["total"] < E0
+
+
+def test_majorized_fairness_bounds_fairness_and_couples_neighbours_only():
+    """x^T M x = w |D x|^2 + w sum |x_b - x_a|^2 over every fairness triple
+    (a, i, b), exactly (so M >= w D^T D), and M has no entry between vertices
+    two grid lines apart."""
+    m, n, w = 5, 6, 0.3
+    M = ISO.majorized_fairness(m, n, w).tocsr()
+    rng = np.random.default_rng(3)
+    trip = [W.polyline_triples(m, n, f) for f in W.FAMILIES]
+    for _ in range(5):
+        x = rng.standard_normal(m * n)
+        fair = sum(np.sum((2 * x[i] - x[a] - x[b]) ** 2) for a, i, b in trip)
+        excess = sum(np.sum((x[b] - x[a]) ** 2) for a, i, b in trip)
+        assert x @ (M @ x) == pytest.approx(w * (fair + excess), rel=1e-12)
+    r, c = np.divmod(np.arange(m * n), n)
+    Mc = M.tocoo()
+    assert np.abs(r[Mc.row] - r[Mc.col]).max() == 1
+    assert np.abs(c[Mc.row] - c[Mc.col]).max() == 1
+    np.testing.assert_allclose(M @ np.ones(m * n), 0.0, atol=1e-12)  # translations are free
+
+
+def iso_problem(m=12, n=14):
+    P = an.cylinder_ggg(m, n, H)
+    v = (m // 2) * n + n // 2
+    pb = OPT.Problem("GGG", m, n, W.reference_length(P[0]), OPT.Weights(fair=2e-3),
+                     np.arange(n), P[0].copy(), np.array([v]),
+                     P.reshape(-1, 3)[v:v + 1] + 0.05)
+    return pb, P
+
+
+def test_isometric_step_is_the_exact_gauss_newton_step():
+    """The factorized matrix has half the band (majorized fairness), and PCG
+    on the exact system recovers the exact Gauss-Newton step: measured by the
+    decrease of the step's quadratic model, 2 iterations reach 98 % of the
+    exact step's (none: about 92 %), and enough iterations reproduce it."""
+    pb, P = iso_problem()
+    exact = ISO.IsoSolver(pb, P, fair_hessian="exact")
+    data, rhs, *_ = exact._assemble(exact.mu_pos, exact.mu_aux)
+    A = exact.sys.csr(data)
+    ref, *_ = exact._solve_step(exact.mu_pos, exact.mu_aux)
+
+    def model(x):
+        x = x.ravel()
+        return -rhs @ x + 0.5 * x @ (A @ x)
+
+    best = model(ref)
+    gap = {}
+    for k in (0, 2, 60):
+        s = ISO.IsoSolver(pb, P, pcg_iterations=k)
+        assert s.fair_hessian == "majorized"
+        dp, *_ = s._solve_step(s.mu_pos, s.mu_aux)
+        gap[k] = (model(dp) - best) / -best
+        if k == 60:
+            np.testing.assert_allclose(dp, ref, rtol=1e-7, atol=1e-9 * np.abs(ref).max())
+    assert s.sys.bw < 0.6 * exact.sys.bw
+    assert 0.02 < gap[0] and 0 <= gap[2] < 0.02 and abs(gap[60]) < 1e-9
+    # a back end without products with the stored matrix factorizes the exact system
+    b = ISO.IsoSolver(pb, P, backend="banded")
+    assert b.fair_hessian == "exact"
+    dp, *_ = b._solve_step(b.mu_pos, b.mu_aux)
+    np.testing.assert_allclose(dp, ref, rtol=1e-7, atol=1e-9 * np.abs(ref).max())
+    with pytest.raises(ValueError):
+        ISO.IsoSolver(pb, P, fair_hessian="diagonal")

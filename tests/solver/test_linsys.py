@@ -87,6 +87,23 @@ def test_solves_random_spd(backend, m, n, kind):
     assert np.allclose(x2, 0.5 * x, rtol=1e-9, atol=1e-12 * np.abs(x).max())
 
 
+@pytest.mark.parametrize("backend", ["compact-banded", "multifrontal", "ndsuperlu"])
+@pytest.mark.parametrize("m,n", [(3, 4), (7, 9), (12, 5)])
+def test_csr_is_the_stored_matrix(backend, m, n):
+    """The block-storage back ends give their stored matrix as a full
+    symmetric CSR in dof order (for products, e.g. the isometric PCG), and a
+    second call with other values reuses the structure."""
+    rng = np.random.default_rng(m + 10 * n)
+    pairs, groups = web_pattern("GGG", m, n)
+    terms, A, shift = random_spd(m, n, groups, rng)
+    sys_ = BACKENDS[backend](m, n, pairs)
+    data = assemble(sys_, terms, shift)
+    C = sys_.csr(data)
+    assert C.shape == A.shape and C.has_sorted_indices
+    assert abs(C - A).max() <= 1e-14 * abs(A).max()
+    assert abs(sys_.csr(3.0 * data) - 3.0 * A).max() <= 1e-13 * abs(A).max()
+
+
 @pytest.mark.parametrize("backend", list(BACKENDS))
 def test_solve_again_reuses_the_last_factor(backend):
     """solve_again solves with the matrix of the last solve (not a later or
