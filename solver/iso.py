@@ -256,7 +256,7 @@ class IsoSolver(OPT.Solver):
         r = rhs - mul(x)
         z = self.sys.solve_again(r)
         p, rz = z.copy(), float(r @ z)
-        for _ in range(self.pcg_iterations):
+        for it in range(self.pcg_iterations):
             if not rz > 0.0:  # converged (or breakdown): keep x
                 break
             Ap = mul(p)
@@ -265,6 +265,8 @@ class IsoSolver(OPT.Solver):
                 break
             a = rz / pAp
             x = x + a * p
+            if it == self.pcg_iterations - 1:
+                break  # the next direction would not be used
             r = r - a * Ap
             z = self.sys.solve_again(r)
             rz_new = float(r @ z)
