@@ -23,6 +23,13 @@ from .errors import InputError
 
 #: Curves closer than this (relative to their size) count as closed / repeated.
 CLOSE_TOL = 1e-9
+#: Coordinates the solver computes with: products of four lengths (normals
+#: from cross products, their squares) must neither overflow nor underflow
+#: in double precision. Inputs of 1e-70 .. 1e70 across were measured to give
+#: the same webs as unit-sized ones; beyond about 1e100 the fold check and
+#: the repeated-point test fail (false "coincide" / "folds over" messages).
+MAX_COORD = 1e50
+MIN_SIZE = 1e-50
 
 
 def _as_curve(X, name="curve", min_points=1):
@@ -206,11 +213,28 @@ def check_no_inflection(X, name="curve", reason=None, **kwargs):
     return X
 
 
+def check_magnitude(X, name="curve"):
+    """InputError unless the finite points X (..., 3) lie within |x| <= MAX_COORD
+    and span at least MIN_SIZE (the range the solver computes with)."""
+    X = np.asarray(X, dtype=np.float64).reshape(-1, 3)
+    if X.size == 0:
+        return
+    big = float(np.abs(X).max())
+    if big > MAX_COORD:
+        raise InputError(f"{name} has coordinates up to {big:.3g}, beyond the {MAX_COORD:.0e} the "
+                         "solver computes with: rescale it (change the modelling unit)")
+    size = float(np.abs(X.max(axis=0) - X.min(axis=0)).max())
+    if size < MIN_SIZE:
+        raise InputError(f"{name} spans only {size:.3g}, below the {MIN_SIZE:.0e} the solver "
+                         "computes with: rescale it (change the modelling unit)")
+
+
 def check_curve(X, name="curve", min_points=4, cyclic=False, straight_tol=1e-6):
     """Validate a designer curve (k, 3); return it as a float64 array.
 
     InputError (one line, naming the point) for: a wrong shape; NaN or inf;
-    fewer than ``min_points`` points; two consecutive points that coincide
+    fewer than ``min_points`` points; coordinates outside the range the
+    solver computes with (:func:`check_magnitude`); two consecutive points that coincide
     (within 1e-9 of the curve's size); a closed curve (first point equals the
     last within 1e-9 of its size, or ``cyclic=True``); a straight curve (every
     point within ``straight_tol`` × size of one line).
@@ -222,6 +246,7 @@ def check_curve(X, name="curve", min_points=4, cyclic=False, straight_tol=1e-6):
     k = len(X)
     if k < min_points:
         raise InputError(f"{name} has only {k} points: give at least {min_points} (or resample it with --cols)")
+    check_magnitude(X, name)
     size = _size(X)
     if cyclic:
         raise InputError(f"{name} is a cyclic (closed) curve: the solver needs an open curve; cut it open")

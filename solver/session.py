@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import curves as CV
 from . import energy as EN
 from . import meshcheck as MC
 from . import optimize as OPT
@@ -91,6 +92,7 @@ class WebSession:
             raise InputError(f"a web needs at least 2 rows of 4 vertices, got shape {P.shape}")
         if not np.all(np.isfinite(P)):
             raise InputError("the web contains NaN or infinite coordinates")
+        CV.check_magnitude(P, "the web")
         self.settings = settings
         settings.kind = W.check_kind(settings.kind)
         self.P = P.copy()

@@ -278,7 +278,8 @@ def strip_from_two_curves(V0, V1):
     (1, c) is joined by U to (0, c) and by W to (0, c-1), so V1 should lie
     roughly half an edge "ahead" of V0 for well-shaped triangles (as in
     :func:`first_strip`). Raises InputError for bad shapes, NaN, fewer than 2
-    points, or a V1 of zero length.
+    points, a V1 of zero length, or a V1 point on V0 (a U or W edge of
+    length 0).
     """
     A = np.asarray(V0, dtype=np.float64)
     Bc = np.asarray(V1, dtype=np.float64)
@@ -292,4 +293,15 @@ def strip_from_two_curves(V0, V1):
             raise InputError(f"{name} has a NaN or infinite coordinate at point {int(np.argmax(bad))}")
     if len(Bc) != len(A):
         Bc = _resample(Bc, len(A))
+    # every triangle of the strip needs its U edge (1, c)-(0, c) and its W
+    # edge (1, c)-(0, c-1): a V_1 point on V_0 leaves a degenerate triangle
+    size = max(float(np.linalg.norm(A.max(axis=0) - A.min(axis=0))), 1e-300)
+    u = np.linalg.norm(Bc - A, axis=1)
+    w = np.linalg.norm(Bc[1:] - A[:-1], axis=1)
+    for what, d, off in (("U", u, 0), ("W", w, 1)):
+        bad = d <= _curves.CLOSE_TOL * size
+        if bad.any():
+            c = int(np.argmax(bad)) + off
+            raise InputError(f"V_1 point {c} lies on V_0 (its {what} edge to V_0 has length 0): "
+                             "the first strip needs V_1 beside V_0; move V_1 away from V_0")
     return np.stack([A.copy(), np.array(Bc, dtype=np.float64, copy=True)])

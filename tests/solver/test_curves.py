@@ -290,3 +290,14 @@ def test_inflections_vectorized_scale():
     curves.resample(X, 50_000)
     assert time.perf_counter() - t0 < 2.0
     assert idx.size == 1 and abs(idx[0] - 100_000) <= 2
+
+
+@pytest.mark.parametrize("scale,msg", [(1e60, "coordinates up to 3.77e\\+60"), (1e-60, "spans only")])
+def test_coordinates_beyond_the_computable_range_are_rejected(scale, msg):
+    """Far outside 1e-50 .. 1e50, squares of products of lengths overflow or
+    underflow: a clear message instead of a false "points coincide"."""
+    X = helix() * scale
+    with pytest.raises(InputError, match=msg + ".*rescale"):
+        curves.check_curve(X, name="V_0")
+    curves.check_curve(helix() * 1e40)
+    curves.check_curve(helix() * 1e-40)

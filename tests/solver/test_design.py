@@ -390,3 +390,20 @@ def test_report_checks_name_flipped_quads():
     assert 0 in rep["checks"]["flipped_faces"]
     warn = [l for l in logs if l.startswith("warning")]
     assert len(warn) == 1 and f"{len(rep['checks']['flipped_faces'])} flipped quads" in warn[0]
+
+
+@pytest.mark.parametrize("scale", [1e-40, 1e40])
+def test_design_at_extreme_scales(scale):
+    """Inside the computable range (solver.curves.MAX_COORD), even 1e+-40
+    scales give the unit-sized design."""
+    t = np.linspace(0, 1, 16)
+    C = np.stack([t, 0.3 * np.sin(3 * t), 0.2 * t ** 2], axis=1)
+    sa, ra = DS.run({"kind": "GGG", "curve": C, "rows": 5})
+    sb, rb = DS.run({"kind": "GGG", "curve": scale * C, "rows": 5})
+    assert rb["rows"] == ra["rows"] == 5
+    assert rb["E_c"] == pytest.approx(ra["E_c"], rel=1e-3, abs=1e-14)
+    np.testing.assert_allclose(sb.P / scale, sa.P, atol=1e-6 * W.bbd(sa.P))
+    with pytest.raises(InputError, match="rescale"):
+        DS.run({"kind": "GGG", "curve": 1e60 * C, "rows": 5})
+    with pytest.raises(InputError, match="the web has coordinates up to"):
+        DS.run({"kind": "GGG", "strip": 1e60 * sa.P[:2], "rows": 5})

@@ -323,3 +323,14 @@ def test_strip_from_two_curves_bad_input():
     Y[2, 1] = np.inf
     with pytest.raises(InputError):
         ST.strip_from_two_curves(X, Y)
+
+
+def test_strip_from_two_curves_rejects_v1_on_v0():
+    """A V_1 point on V_0 leaves a triangle without its U or W edge."""
+    X = twisted_curve()
+    with pytest.raises(InputError, match="V_1 point 0 lies on V_0 .*U edge"):
+        ST.strip_from_two_curves(X, X)
+    Y = X + [0, 0, 0.3]
+    Y[5] = X[4]  # on the W edge's other end
+    with pytest.raises(InputError, match="V_1 point 5 lies on V_0 .*W edge"):
+        ST.strip_from_two_curves(X, Y)
