@@ -1,4 +1,4 @@
-"""Drag benchmarks (issue 4): ``python bench/drag.py [--json] [--moves K]``.
+"""Drag benchmarks (issue 4): ``python bench/drag.py [--json] [--moves K] [--large]``.
 
 Prints one JSON object (``--json``) or a table:
 
@@ -17,7 +17,8 @@ Prints one JSON object (``--json``) or a table:
   decrease within 2 %), the two drags' moves interleaved so that both see
   the same machine speed;
 * ``iso_speedup_by_size``: the same ratio on the 20 x 20 web too, where the
-  factorizations are cheap;
+  factorizations are cheap, and with ``--large`` on a 100 x 100 cylinder web
+  (nested-dissection back end, 5 moves);
 * ``iteration_parts_ms``: for both energies (42 x 36), the mean ``assembly`` and
   ``solve`` time of one iteration (for the full energy: factorization and
   triangular solves; for the isometric one: the factorization of its
@@ -106,6 +107,8 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--moves", type=int, default=15)
+    ap.add_argument("--large", action="store_true",
+                    help="also the iso speedup on a 100 x 100 web (about a minute)")
     a = ap.parse_args(argv)
     out = {"drag_update_ms": {}, "iso_speedup": None}
     info = {}
@@ -122,6 +125,9 @@ def main(argv=None):
         (full, df), (iso, di) = drag_times(P, a.moves, isometric=(False, True))
         out["iso_speedup_by_size"][key] = round(float(np.median(full) / np.median(iso)), 3)
     out["iso_speedup"] = out["iso_speedup_by_size"]["42x36"]
+    if a.large:
+        (full_l, _), (iso_l, _) = drag_times(cylinder_web(100, 100), 5, isometric=(False, True))
+        out["iso_speedup_by_size"]["100x100"] = round(float(np.median(full_l) / np.median(iso_l)), 3)
     # where an iteration's time goes (means over the drag): the energy's own
     # assembly and the shared factorization + solve
     out["iteration_parts_ms"] = {

@@ -179,13 +179,14 @@ class SuperLUSystem(_Base):
 # Nested dissection + multifrontal Cholesky with dense fronts
 # ---------------------------------------------------------------------------
 
-def grid_nested_dissection(m: int, n: int, leaf: int = 64):
+def grid_nested_dissection(m: int, n: int, leaf: int = 64, width: int = 2):
     """Geometric nested dissection of the m x n vertex grid.
 
-    Regions are bisected across their longer side by separators two grid lines
-    wide (the stencil couples vertices up to two rows / columns apart, so a
-    single line would not separate). Regions of at most ``leaf`` vertices stay
-    whole. Returns ``(nodes, parent)``: the vertex sets of the supernodes in
+    Regions are bisected across their longer side by separators ``width``
+    grid lines wide: the reach of the couplings (the web energy's stencil
+    couples vertices up to two rows / columns apart, so it needs 2; the
+    isometric system with majorized fairness couples only neighbours, 1).
+    Regions of at most ``leaf`` vertices stay whole. Returns ``(nodes, parent)``: the vertex sets of the supernodes in
     postorder (children before parents) and each node's parent (-1 for roots).
     Separator vertices run along the strip first, across it second, so the
     part of a strip next to a sub-region is one contiguous run.
@@ -196,19 +197,19 @@ def grid_nested_dissection(m: int, n: int, leaf: int = 64):
         h, w = r1 - r0, c1 - c0
         if h <= 0 or w <= 0:
             return None
-        if h * w <= leaf or max(h, w) <= 2:
+        if h * w <= leaf or max(h, w) <= width:
             r, c = np.meshgrid(np.arange(r0, r1), np.arange(c0, c1), indexing="ij")
             nodes.append((r * n + c).ravel())
             parent.append(-1)
             return len(nodes) - 1
         if h >= w:
-            s = r0 + (h - 2) // 2
-            kids = (rec(r0, s, c0, c1), rec(s + 2, r1, c0, c1))
-            c, r = np.meshgrid(np.arange(c0, c1), np.arange(s, s + 2), indexing="ij")
+            s = r0 + (h - width) // 2
+            kids = (rec(r0, s, c0, c1), rec(s + width, r1, c0, c1))
+            c, r = np.meshgrid(np.arange(c0, c1), np.arange(s, s + width), indexing="ij")
         else:
-            s = c0 + (w - 2) // 2
-            kids = (rec(r0, r1, c0, s), rec(r0, r1, s + 2, c1))
-            r, c = np.meshgrid(np.arange(r0, r1), np.arange(s, s + 2), indexing="ij")
+            s = c0 + (w - width) // 2
+            kids = (rec(r0, r1, c0, s), rec(r0, r1, s + width, c1))
+            r, c = np.meshgrid(np.arange(r0, r1), np.arange(s, s + width), indexing="ij")
         nodes.append((r * n + c).ravel())
         parent.append(-1)
         me = len(nodes) - 1
@@ -386,10 +387,22 @@ class CompactBandedSystem(_BlockStorage):
         return again(np.asarray(rhs, float))
 
 
-def _nd_positions(m: int, n: int, leaf: int):
+def pattern_reach(n: int, pairs) -> int:
+    """How many grid lines apart the coupled vertex ``pairs`` of a grid with
+    n columns reach (the larger of the row and the column distance; 1 if
+    none), the separator width the nested dissection needs."""
+    a, b = (np.asarray(x, np.int64).ravel() for x in pairs)
+    if a.size == 0:
+        return 1
+    ra, ca = np.divmod(a, n)
+    rb, cb = np.divmod(b, n)
+    return max(1, int(max(np.abs(ra - rb).max(), np.abs(ca - cb).max())))
+
+
+def _nd_positions(m: int, n: int, leaf: int, width: int = 2):
     """Nested-dissection nodes and parents of an m x n grid, and the
     position of every vertex in the elimination order (N,)."""
-    nodes, parent = grid_nested_dissection(m, n, leaf)
+    nodes, parent = grid_nested_dissection(m, n, leaf, width)
     pos = np.empty(m * n, np.int64)
     pos[np.concatenate(nodes)] = np.arange(m * n)
     return nodes, parent, pos
@@ -407,7 +420,10 @@ class MultifrontalSystem(_BlockStorage):
     """
 
     def __init__(self, m: int, n: int, pairs, leaf: int | None = None):
-        nodes, parent, pos = _nd_positions(m, n, 48 if leaf is None else leaf)
+        # separators as wide as the couplings reach: 1 or 2 grid lines
+        # (patterns that reach further are rejected below)
+        width = min(pattern_reach(n, pairs), 2)
+        nodes, parent, pos = _nd_positions(m, n, 48 if leaf is None else leaf, width)
         self._init_storage(m, n, pairs, pos)
         N = m * n
         pat = self.pat

@@ -182,6 +182,12 @@ def test_isometric_step_is_the_exact_gauss_newton_step():
             np.testing.assert_allclose(dp, ref, rtol=1e-7, atol=1e-9 * np.abs(ref).max())
     assert s.sys.bw < 0.6 * exact.sys.bw
     assert 0.02 < gap[0] and 0 <= gap[2] < 0.02 and abs(gap[60]) < 1e-9
+    # the nested-dissection back end: one-line separators for the majorized
+    # pattern, the same step
+    mf = ISO.IsoSolver(pb, P, backend="multifrontal", pcg_iterations=60)
+    assert mf.fair_hessian == "majorized"
+    dp, *_ = mf._solve_step(mf.mu_pos, mf.mu_aux)
+    np.testing.assert_allclose(dp, ref, rtol=1e-7, atol=1e-9 * np.abs(ref).max())
     # a back end without products with the stored matrix factorizes the exact system
     b = ISO.IsoSolver(pb, P, backend="banded")
     assert b.fair_hessian == "exact"

@@ -202,11 +202,19 @@ def test_scatter_indices_round_trip(backend, m, n):
     assert far[0] == sys_.size and far_t[0] == sys_.size
 
 
+def neighbour_pattern(m, n):
+    """Pairs of the quads' vertices: couplings reaching one grid line."""
+    q = W.quad_faces(m, n)
+    return LS.stencil_pairs(q)
+
+
 @pytest.mark.parametrize("m,n", [(9, 9), (30, 17), (17, 30), (40, 3)])
-def test_nested_dissection_separates(m, n):
+@pytest.mark.parametrize("width", [1, 2])
+def test_nested_dissection_separates(m, n, width):
     """Nodes partition the vertices, come in postorder, and every coupled pair
-    lies on one root-to-leaf path of the dissection tree."""
-    nodes, parent = LS.grid_nested_dissection(m, n, leaf=8)
+    lies on one root-to-leaf path of the dissection tree: separators two lines
+    wide for the web stencil, one line for couplings between neighbours."""
+    nodes, parent = LS.grid_nested_dissection(m, n, leaf=8, width=width)
     allv = np.concatenate(nodes)
     assert np.array_equal(np.sort(allv), np.arange(m * n))
     assert all(p == -1 or p > c for c, p in enumerate(parent))
@@ -222,7 +230,8 @@ def test_nested_dissection_separates(m, n):
         return out
 
     anc = [ancestors(i) for i in range(len(nodes))]
-    pairs, _ = web_pattern("GGG", m, n)
+    pairs = web_pattern("GGG", m, n)[0] if width == 2 else neighbour_pattern(m, n)
+    assert LS.pattern_reach(n, pairs) == width
     a, b = node_of[pairs[0]], node_of[pairs[1]]
     for x, y in set(zip(a.tolist(), b.tolist())):
         assert x in anc[y] or y in anc[x]
@@ -284,3 +293,20 @@ def test_band_order_takes_the_narrowest_band(m, n):
     a, b = pairs
     assert np.abs(order[a] - order[b]).max() == 2 * min(m, n)
     assert LS.CompactBandedSystem(m, n, pairs).bw == 3 * 2 * min(m, n) + 2
+
+
+def test_multifrontal_takes_one_line_separators_for_neighbour_couplings():
+    """A pattern reaching one grid line gets one-line separators: smaller
+    fronts, and the same solution as a direct solve."""
+    m, n = 20, 20
+    rng = np.random.default_rng(5)
+    q = W.quad_faces(m, n)
+    pairs = neighbour_pattern(m, n)
+    terms, A, shift = random_spd(m, n, [q], rng)
+    one = LS.MultifrontalSystem(m, n, pairs)
+    two = LS.MultifrontalSystem(m, n, web_pattern("GGG", m, n)[0])
+    assert one.k[-1] == 3 * n and two.k[-1] == 6 * n  # the root separator: one line, not two
+    data = assemble(one, terms, shift)
+    rhs = rng.standard_normal(3 * m * n)
+    x = one.solve(data, rhs)
+    assert np.linalg.norm(A @ x - rhs) <= 1e-10 * np.linalg.norm(rhs)
