@@ -16,8 +16,9 @@ Back ends (:func:`make_system` picks one):
   min(m, n) is at most about 64. :class:`CompactBandedSystem` runs the same
   factorization behind the compact storage below (cheaper assembly).
 * :class:`MultifrontalSystem`: geometric nested dissection of the grid
-  (separators as wide as the couplings reach: two grid lines for the web energy, one for the isometric system) and a supernodal multifrontal Cholesky with
-  dense fronts (LAPACK ``potrf``, BLAS ``trsm`` / ``syrk``); all structure is
+  (separators as wide as the couplings reach: two grid lines for the web
+  energy, one for the isometric system) and a supernodal multifrontal
+  Cholesky with dense fronts (LAPACK ``potrf``, BLAS ``trsm`` / ``syrk``); all structure is
   built once, an iteration gathers values into the fronts and factorizes them.
   The fastest for wide webs (200 x 200: about 1.5 s against 12-16 s for SuperLU).
 * :class:`SuperLUSystem`: SuperLU with a symmetric minimum-degree ordering
