@@ -234,10 +234,10 @@ def check_curve(X, name="curve", min_points=4, cyclic=False, straight_tol=1e-6):
 
     InputError (one line, naming the point) for: a wrong shape; NaN or inf;
     fewer than ``min_points`` points; coordinates outside the range the
-    solver computes with (:func:`check_magnitude`); two consecutive points that coincide
-    (within 1e-9 of the curve's size); a closed curve (first point equals the
-    last within 1e-9 of its size, or ``cyclic=True``); a straight curve (every
-    point within ``straight_tol`` × size of one line).
+    solver computes with (:func:`check_magnitude`); two consecutive points
+    that coincide (within 1e-9 of the curve's size); a closed curve (first
+    point equals the last within 1e-9 of its size, or ``cyclic=True``); a
+    straight curve (every point within ``straight_tol`` × size of one line).
     """
     X = _as_curve(X, name)
     bad = ~np.isfinite(X).all(axis=1)

@@ -18,8 +18,9 @@ Back ends (:func:`make_system` picks one):
 * :class:`MultifrontalSystem`: geometric nested dissection of the grid
   (separators as wide as the couplings reach: two grid lines for the web
   energy, one for the isometric system) and a supernodal multifrontal
-  Cholesky with dense fronts (LAPACK ``potrf``, BLAS ``trsm`` / ``syrk``); all structure is
-  built once, an iteration gathers values into the fronts and factorizes them.
+  Cholesky with dense fronts (LAPACK ``potrf``, BLAS ``trsm`` / ``syrk``);
+  all structure is built once, an iteration gathers values into the fronts
+  and factorizes them.
   The fastest for wide webs (200 x 200: about 1.5 s against 12-16 s for SuperLU).
 * :class:`SuperLUSystem`: SuperLU with a symmetric minimum-degree ordering
   (``MMD_AT_PLUS_A``, no pivoting), and :class:`NDSuperLUSystem`, SuperLU on
@@ -187,8 +188,9 @@ def grid_nested_dissection(m: int, n: int, leaf: int = 64, width: int = 2):
     grid lines wide: the reach of the couplings (the web energy's stencil
     couples vertices up to two rows / columns apart, so it needs 2; the
     isometric system with majorized fairness couples only neighbours, 1).
-    Regions of at most ``leaf`` vertices stay whole. Returns ``(nodes, parent)``: the vertex sets of the supernodes in
-    postorder (children before parents) and each node's parent (-1 for roots).
+    Regions of at most ``leaf`` vertices stay whole. Returns ``(nodes,
+    parent)``: the vertex sets of the supernodes in postorder (children
+    before parents) and each node's parent (-1 for roots).
     Separator vertices run along the strip first, across it second, so the
     part of a strip next to a sub-region is one contiguous run.
     """

@@ -295,7 +295,7 @@ def strip_from_two_curves(V0, V1):
         Bc = _resample(Bc, len(A))
     # every triangle of the strip needs its U edge (1, c)-(0, c) and its W
     # edge (1, c)-(0, c-1): a V_1 point on V_0 leaves a degenerate triangle
-    size = max(float(np.linalg.norm(A.max(axis=0) - A.min(axis=0))), 1e-300)
+    size = max(_curves._size(A), 1e-300)
     u = np.linalg.norm(Bc - A, axis=1)
     w = np.linalg.norm(Bc[1:] - A[:-1], axis=1)
     for what, d, off in (("U", u, 0), ("W", w, 1)):
