@@ -22,8 +22,8 @@ Prints one JSON object (``--json``) or a table:
 * ``iteration_parts_ms``: for both energies (42 x 36), the mean ``assembly`` and
   ``solve`` time of one iteration (for the full energy: factorization and
   triangular solves; for the isometric one: the factorization of its
-  narrower system and the conjugate-gradient iterations that make its step
-  the exact Gauss-Newton one, :mod:`solver.iso`);
+  narrower system and the conjugate-gradient iterations that bring its step
+  to the exact Gauss-Newton one, :mod:`solver.iso`);
 * ``bandwidth``: the band of the factorized matrix of both (42 x 36).
 
 Solver only, no ``bpy``. Timing is single-threaded BLAS
@@ -108,7 +108,7 @@ def main(argv=None):
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--moves", type=int, default=15)
     ap.add_argument("--large", action="store_true",
-                    help="also the iso speedup on a 100 x 100 web (about a minute)")
+                    help="also the iso speedup on a 100 x 100 web (about 10 s more)")
     a = ap.parse_args(argv)
     out = {"drag_update_ms": {}, "iso_speedup": None}
     info = {}
@@ -129,7 +129,7 @@ def main(argv=None):
         (full_l, _), (iso_l, _) = drag_times(cylinder_web(100, 100), 5, isometric=(False, True))
         out["iso_speedup_by_size"]["100x100"] = round(float(np.median(full_l) / np.median(iso_l)), 3)
     # where an iteration's time goes (means over the drag): the energy's own
-    # assembly and the shared factorization + solve
+    # assembly and its solve
     out["iteration_parts_ms"] = {
         name: {part: round(1e3 * d.solver.timing[part] / max(d.solver.nit, 1), 3)
                for part in ("assembly", "solve")}

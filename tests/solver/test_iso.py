@@ -159,8 +159,9 @@ def iso_problem(m=12, n=14):
 def test_isometric_step_is_the_exact_gauss_newton_step():
     """The factorized matrix has half the band (majorized fairness), and PCG
     on the exact system recovers the exact Gauss-Newton step: measured by the
-    decrease of the step's quadratic model, 2 iterations reach 98 % of the
-    exact step's (none: about 92 %), and enough iterations reproduce it."""
+    decrease of the step's quadratic model, 2 iterations reach at least 98 %
+    of the exact step's (measured 99.1 %; none: 92.4 %), and enough
+    iterations reproduce it."""
     pb, P = iso_problem()
     exact = ISO.IsoSolver(pb, P, fair_hessian="exact")
     data, rhs, *_ = exact._assemble(exact.mu_pos, exact.mu_aux)
