@@ -1,4 +1,5 @@
-"""Drag benchmarks (issue 4): ``python bench/drag.py [--json] [--moves K] [--large]``.
+"""Drag benchmarks (issue 4): ``python bench/drag.py [--json] [--moves K] [--large]
+[--fair-hessian {majorized,exact}]``.
 
 Prints one JSON object (``--json``) or a table:
 
@@ -25,6 +26,9 @@ Prints one JSON object (``--json``) or a table:
   narrower system and the conjugate-gradient iterations that bring its step
   to the exact Gauss-Newton one, :mod:`solver.iso`);
 * ``bandwidth``: the band of the factorized matrix of both (42 x 36).
+
+``--fair-hessian exact`` factorizes the isometric energy's exact system
+instead (``solver.iso.FAIR_HESSIAN``), for comparison.
 
 Solver only, no ``bpy``. Timing is single-threaded BLAS
 (``OPENBLAS_NUM_THREADS=1`` is set here unless already set).
@@ -109,7 +113,12 @@ def main(argv=None):
     ap.add_argument("--moves", type=int, default=15)
     ap.add_argument("--large", action="store_true",
                     help="also the iso speedup on a 100 x 100 web (about 10 s more)")
+    ap.add_argument("--fair-hessian", choices=("majorized", "exact"), default=None,
+                    help="how the isometric system takes fairness (default: solver.iso's)")
     a = ap.parse_args(argv)
+    if a.fair_hessian:
+        from solver import iso
+        iso.FAIR_HESSIAN = a.fair_hessian
     out = {"drag_update_ms": {}, "iso_speedup": None}
     info = {}
     webs = {"20x20": (cylinder_web(20, 20), "cylinder")}
