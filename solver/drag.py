@@ -111,18 +111,7 @@ class _Pins:
         with blas_threads():
             for _ in range(k):
                 self.nit += 1
-                try:
-                    dp, da, _, _ = self._solve_step(self.mu_pos, self.mu_aux)
-                except np.linalg.LinAlgError as exc:
-                    raise OPT._Breakdown(f"linear solve failed ({exc})") from exc
-                dp *= self.step_scale
-                da *= self.step_scale
-                norm = float(np.sqrt(np.einsum("ij,ij->", dp, dp) + np.einsum("ij,ij->", da, da)))
-                if not np.isfinite(norm):
-                    raise OPT._Breakdown("non-finite step")
-                if norm > self.max_step:
-                    dp *= self.max_step / norm
-                    da *= self.max_step / norm
+                dp, da, *_ = self._bounded_step(self.mu_pos, self.mu_aux, self.step_scale)
                 self.X = self.X + dp
                 self.aux = self.aux + da
             E = self._energy(self.X, self.aux)

@@ -527,28 +527,35 @@ class Solver:
         if np.isfinite(E["total"]) and E["total"] < self.best[0]:
             self.best = (E["total"], self.X.copy(), self.aux.copy())
 
-    def _step_gn(self):
+    def _bounded_step(self, mu_p, mu_a, scale=1.0):
+        """The damped step (positions (N, 3), auxiliaries (K, A)) times
+        ``scale``, shortened to ``max_step`` if longer: the growth rule's step
+        (also the capped LM's and the drag's). Returns (dp, da, gp, ga, norm);
+        raises _Breakdown (keeping the state; the message says why) if the
+        solve fails or the step is not finite."""
         try:
-            dp, da, _, _ = self._solve_step(self.mu_pos, self.mu_aux)
+            dp, da, gp, ga = self._solve_step(mu_p, mu_a)
         except np.linalg.LinAlgError as exc:
-            self.message = f"linear solve failed ({exc}); kept the best state"
-            raise _Breakdown(self.message) from exc
-        dp *= self.step_scale
-        da *= self.step_scale
+            raise _Breakdown(f"linear solve failed ({exc})") from exc
+        if scale != 1.0:
+            dp *= scale
+            da *= scale
         norm = float(np.sqrt(np.einsum("ij,ij->", dp, dp) + np.einsum("ij,ij->", da, da)))
         if not np.isfinite(norm):
-            self.message = "non-finite step; kept the best state"
-            raise _Breakdown(self.message)
+            raise _Breakdown("non-finite step")
         if norm > self.max_step:
             dp *= self.max_step / norm
             da *= self.max_step / norm
             norm = self.max_step
+        return dp, da, gp, ga, norm
+
+    def _step_gn(self):
+        dp, da, _, _, norm = self._bounded_step(self.mu_pos, self.mu_aux, self.step_scale)
         self.X = self.X + dp
         self.aux = self.aux + da
         E = self._energy(self.X, self.aux)
         if not np.isfinite(E["total"]):
-            self.message = "energy became non-finite; kept the best state"
-            raise _Breakdown(self.message)
+            raise _Breakdown("energy became non-finite")
         self._E = E
         self._keep_best(E)
         # GN has no acceptance test: the current state is the iterate, but the
@@ -613,20 +620,8 @@ class Solver:
         E0 = self._E
         for _ in range(30):
             mu = min(self.mu, cap)
-            try:
-                dp, da, gp, ga = self._solve_step(mu, max(mu, self.mu_aux))
-            except np.linalg.LinAlgError as exc:
-                self.message = f"linear solve failed ({exc}); kept the best state"
-                raise _Breakdown(self.message) from exc
+            dp, da, gp, ga, norm = self._bounded_step(mu, max(mu, self.mu_aux))
             h = np.concatenate([dp.ravel(), da.ravel()])
-            norm = float(np.linalg.norm(h))
-            if not np.isfinite(norm):
-                self.message = "non-finite step; kept the best state"
-                raise _Breakdown(self.message)
-            if norm > self.max_step:
-                dp, da, h = dp * (self.max_step / norm), da * (self.max_step / norm), \
-                    h * (self.max_step / norm)
-                norm = self.max_step
             Xn, An = self.X + dp, self.aux + da
             En = self._energy(Xn, An)
             pred = 0.5 * float(h @ (mu * h - np.concatenate([gp, ga.ravel()])))
@@ -634,8 +629,7 @@ class Solver:
             ok = np.isfinite(En["total"]) and rho > 0
             if ok or mu >= cap:
                 if not np.isfinite(En["total"]):
-                    self.message = "energy became non-finite; kept the best state"
-                    raise _Breakdown(self.message)
+                    raise _Breakdown("energy became non-finite")
                 self.X, self.aux, self._E = Xn, An, En
                 if ok:
                     self.mu = mu * max(1 / 3, 1 - (2 * rho - 1) ** 3)
@@ -794,7 +788,7 @@ class Solver:
                 try:
                     rec = self.step()
                 except _Breakdown as exc:
-                    self.status, self.message = "breakdown", str(exc)
+                    self.status, self.message = "breakdown", f"{exc}; kept the best state"
                     self._restore_best()
                     return
                 yield rec
