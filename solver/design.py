@@ -124,16 +124,15 @@ def load_config(path: str) -> dict:
 
 def _weights(d: dict):
     """The design's weights: the paper's where not given (the same for every
-    kind). AGG had λ_fair 1e-3 until 2026-12-13; it did not help growth
-    (curve5 with guideCurve.obj reaches neither 42 rows: with V_1 free,
-    fairness squeezes V_1 onto V_0 where V_0 twists most, the strip folds and
-    growth stops, with 1e-4 at 34 rows (E_c 5.7e-6, E_fair/|V| 2.2e-3, bbd
-    6.8), with 1e-3 at 28 (E_c 1.8e-6, 4.3e-5, bbd 2.9); since growth also
-    stops on inner flipped quads, 1e-4 keeps 30 clean rows, the fold showing
-    at 32), and at the paper's
-    own size (Fig. 2c: 28 rows, bbd 4.92) 1e-4 reproduces the paper's web
-    (bbd 4.98, min |V_1 - V_0| 0.21 L) while 1e-3 nearly folds the first strip
-    (bbd 3.00, min |V_1 - V_0| 0.02 L). Returns (Weights, names given)."""
+    kind). Returns (Weights, names given).
+
+    AGG had λ_fair 1e-3 until 2026-12-13. It did not help growth: from curve5
+    with guideCurve.obj neither value reaches 42 rows (with V_1 free,
+    fairness squeezes V_1 onto V_0 where V_0 twists most and the strip
+    folds; 1e-4 keeps 30 clean rows, the fold showing at 32; 1e-3 stopped at
+    28). At the paper's own size (Fig. 2c: 28 rows, bbd 4.92) 1e-4 reproduces
+    the paper's web (bbd 4.98, min |V_1 - V_0| 0.21 L), while 1e-3 nearly
+    folds the first strip (bbd 3.00, min |V_1 - V_0| 0.02 L)."""
     w = OPT.Weights()
     given = []
     for key, attr in (("lambda-fair", "fair"), ("lambda-appro", "appro"), ("lambda-guide", "guide")):

@@ -55,24 +55,27 @@ class Settings:
     energy: str = "osculating"
 
 
+def _is_inner(quads, m, n):
+    """Whether each quad (0-based index, any shape) lies inside the m x n web:
+    it touches no boundary row or column. The gridshell is made from the
+    inner vertices (paper Fig. 3c), and the boundary carries no web
+    constraint, so a fold there (common at an extrapolated or guided corner)
+    is no reason to stop growing."""
+    r, c = np.divmod(quads, n - 1)
+    return (r > 0) & (r < m - 2) & (c > 0) & (c < n - 2)
+
+
 def _inner_quads(quads, m, n):
-    """The quads (0-based indices) that lie inside the web (touch no
-    boundary row or column); see :func:`_inner_pairs`."""
+    """The quads (0-based indices) that lie inside the web (:func:`_is_inner`)."""
     q = np.asarray(quads, int).ravel()
-    r, c = np.divmod(q, n - 1)
-    return q[(r > 0) & (r < m - 2) & (c > 0) & (c < n - 2)]
+    return q[_is_inner(q, m, n)]
 
 
 def _inner_pairs(pairs, m, n):
-    """The intersecting quad pairs whose quads both lie inside the web (touch
-    no boundary row or column). The gridshell is made from the inner
-    vertices (paper Fig. 3c), and the boundary carries no web constraint, so
-    a fold there (common at an extrapolated or guided corner) is no reason
-    to stop growing."""
+    """The intersecting quad pairs whose quads both lie inside the web
+    (:func:`_is_inner`)."""
     pairs = np.asarray(pairs, int).reshape(-1, 2)
-    r, c = np.divmod(pairs, n - 1)
-    inner = (r > 0) & (r < m - 2) & (c > 0) & (c < n - 2)
-    return pairs[inner.all(axis=1)]
+    return pairs[_is_inner(pairs, m, n).all(axis=1)]
 
 
 class WebSession:
