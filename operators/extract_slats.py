@@ -98,8 +98,7 @@ def overlap_warning(P, kind, every, width) -> str:
     m, n, _ = P.shape
     try:
         lines = SL.kept_lines(m, n, every)
-        tang = [f for f in W.FAMILIES if W.KINDS[kind][f] == "G"]
-        spacing = FB.slat_spacing(P, lines, {}, every, tang)
+        spacing = FB.slat_spacing(P, lines, {}, every, W.geodesic_families(kind))
     except Exception:  # noqa: BLE001 - a warning must never lose the slats
         return ""
     if np.isfinite(spacing) and width >= spacing:

@@ -453,9 +453,7 @@ def fabricate(P, kind, every=1, trim=None, width=None, thickness=None, material=
                                  f"{m} x {n} web: at least 2 are needed")
             raise InputError(f"every={k} keeps {len(lines[f])} {f} {what}: the web has {have} inner "
                              f"{what}, at least {k + 1} are needed for two kept {what} of every {k}")
-    types = W.KINDS[kind]
-    tang = [f for f in W.FAMILIES if types[f] == "G"]
-    spacing = slat_spacing(P, lines, trim, k, tang)
+    spacing = slat_spacing(P, lines, trim, k, W.geodesic_families(kind))
     if width is None:
         if not np.isfinite(spacing):
             raise InputError("cannot choose a slat width: give --width")
