@@ -216,6 +216,9 @@ def build_session(d: dict, log=None):
         info["diagonal"] = diag
         column = None
         if guide_pts is not None:
+            if d["guide-angle"] is not None or d["guide-rotation"] is not None:
+                guide_pts = GD.align_guide(guide_pts, P[0], kind, d["guide-angle"] or 0.0,
+                                           d["guide-rotation"] or 0.0)
             rev, column = GD.attach_guide(guide_pts, P[0])
             if rev:
                 raise InputError("the guide curve leans against the boundary column at its end of "

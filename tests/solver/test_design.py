@@ -407,3 +407,49 @@ def test_design_at_extreme_scales(scale):
         DS.run({"kind": "GGG", "curve": 1e60 * C, "rows": 5})
     with pytest.raises(InputError, match="the web has coordinates up to"):
         DS.run({"kind": "GGG", "strip": 1e60 * sa.P[:2], "rows": 5})
+
+
+def test_align_guide_places_and_turns_the_guide_rigidly():
+    """--guide-angle/--guide-rotation (reference-spec §4): the guide is moved
+    to the nearer end of V_0, its first edge turned to cos θ N + sin θ t (N the
+    principal normal for AGG, t the inward tangent), then rotated about that
+    edge; a rigid motion, so edge lengths and turning angles are kept."""
+    from solver import guide as GD
+    C = curve5()
+    G = objio.read_curve_obj(ref("guideCurve.obj")) + [0.3, -0.2, 0.1]  # off V_0
+    for angle, rotation in ((70.0, 0.0), (-30.0, 45.0), (0.0, 180.0)):
+        A = GD.align_guide(G, C, "AGG", angle, rotation)
+        np.testing.assert_allclose(A[0], C[0], atol=1e-12)
+        t = (C[1] - C[0]) / np.linalg.norm(C[1] - C[0])
+        b = np.cross(C[0] - C[1], C[2] - C[1])
+        b /= np.linalg.norm(b)
+        N = np.cross(b, t)
+        e = (A[1] - A[0]) / np.linalg.norm(A[1] - A[0])
+        th = np.radians(angle)
+        np.testing.assert_allclose(e, np.cos(th) * N + np.sin(th) * t, atol=1e-12)
+        np.testing.assert_allclose(np.linalg.norm(np.diff(A, axis=0), axis=1),
+                                   np.linalg.norm(np.diff(G, axis=0), axis=1), rtol=1e-12)
+        # pairwise distances of all points: rigid
+        D = lambda X: np.linalg.norm(X[:, None] - X[None], axis=2)  # noqa: E731
+        np.testing.assert_allclose(D(A), D(G), atol=1e-12)
+    # the rotation turns the rest of the guide about the first edge
+    A0, A1 = GD.align_guide(G, C, "AGG", 70.0, 0.0), GD.align_guide(G, C, "AGG", 70.0, 90.0)
+    np.testing.assert_allclose(A1[:2], A0[:2], atol=1e-12)
+    assert np.linalg.norm(A1[2:] - A0[2:], axis=1).max() > 0.1 * W.reference_length(C)
+
+
+def test_strip_input_takes_the_guide_alignment():
+    """--guide-angle/--guide-rotation align the guide to a strip's V_0 too
+    (they were honoured for curve input only, while the message for a guide
+    off V_0's ends offered them). AGG.obj's V_0 lies 1.4e-3 from curve5's, so
+    guideCurve.obj as placed is refused and aligned it is taken."""
+    d = {"kind": "AGG", "strip": ref("AGG.obj"), "cols": 36, "diagonal": "mirrored",
+         "guide": ref("guideCurve.obj"), "rows": 2, "iterations": 0}
+    with pytest.raises(InputError, match="guide-angle"):
+        DS.build_session(DS.normalize(d))
+    s, _ = DS.build_session(DS.normalize(dict(d, **{"guide-angle": 70.0})))
+    G = s.guide.points
+    np.testing.assert_allclose(G[0], s.P[0, s.guide.column], atol=1e-12)
+    raw = objio.read_curve_obj(ref("guideCurve.obj"))
+    np.testing.assert_allclose(np.linalg.norm(np.diff(G, axis=0), axis=1),
+                               np.linalg.norm(np.diff(raw, axis=0), axis=1), rtol=1e-12)
