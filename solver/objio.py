@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import os
 import re
-import tempfile
+import secrets
 
 import numpy as np
 
@@ -49,7 +49,9 @@ def _read_lines(path, what):
     if os.path.isdir(p):
         raise InputError(f"{what} file {p!r} is a directory: give an OBJ file")
     try:
-        with open(p, "r", encoding="utf-8") as fh:
+        # utf-8-sig: a byte-order mark (some Windows editors write one) would
+        # otherwise glue onto the first line and hide a 'v' line or the header
+        with open(p, "r", encoding="utf-8-sig") as fh:
             return fh.read().splitlines()
     except UnicodeDecodeError:
         raise InputError(f"{what} file {p!r} is not a text OBJ file: export it as OBJ text") from None
@@ -191,8 +193,8 @@ def read_web_obj(path, cols=None, kind=None):
     else:
         if cols is None:
             raise InputError(
-                f"web file {os.fspath(path)!r} has no '{HEADER_TAG}' header: give the row length "
-                f"with --cols N ({k} vertices)")
+                f"web file {os.fspath(path)!r} has no '{HEADER_TAG}' header: give its row length "
+                f"(--cols N; Columns in Blender's Import Web OBJ) ({k} vertices)")
         n = _check_cols(cols)
         if k % n:
             raise InputError(
@@ -230,16 +232,32 @@ def _finite_array(X, shape_ok, what, shape_text):
     return X
 
 
-def _atomic_write(path, text):
-    """Write ``text`` to ``path`` via a temporary file in the same directory and
-    ``os.replace``, so readers never see a partial file and errors leave none."""
+def _create_temp(d, base):
+    """A new, empty temporary file next to the target: (fd, path). Created
+    with mode 0666 so that the process umask applies, as for any file opened
+    for writing (tempfile.mkstemp would make it 0600, and os.replace keeps
+    that mode on the written file)."""
+    for _ in range(100):
+        tmp = os.path.join(d, f".{base}.{secrets.token_hex(4)}.tmp")
+        try:
+            return os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666), tmp
+        except FileExistsError:
+            continue
+    raise FileExistsError(f"no free temporary file name in {d!r}")  # pragma: no cover
+
+
+def atomic_write(path, text):
+    """Write ``text`` (UTF-8, LF) to ``path`` via a temporary file in the same
+    directory and ``os.replace``, so readers never see a partial file and
+    errors leave none. The file gets the usual mode (0666 less the umask).
+    InputError (one line) on failure."""
     p = os.fspath(path)
     d = os.path.dirname(os.path.abspath(p))
     if not os.path.isdir(d):
         raise InputError(f"cannot write {p!r}: directory {d!r} does not exist")
     fd, tmp = None, None
     try:
-        fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(p) + ".", suffix=".tmp", dir=d)
+        fd, tmp = _create_temp(d, os.path.basename(p))
         with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
             fd = None  # now owned by fh
             fh.write(text)
@@ -279,7 +297,7 @@ def write_web_obj(path, P, kind):
     q = (quad_faces(m, n) + 1).reshape(-1).tolist() if m >= 2 and n >= 2 else []
     text = (f"{HEADER_TAG} kind={kind} rows={m} cols={n}\n" + _v_lines(P)
             + ("f %d %d %d %d\n" * (len(q) // 4)) % tuple(q))
-    _atomic_write(path, text)
+    atomic_write(path, text)
 
 
 def write_curve_obj(path, X):
@@ -290,4 +308,4 @@ def write_curve_obj(path, X):
     k = len(X)
     seg = np.stack([np.arange(1, k), np.arange(2, k + 1)], axis=1).reshape(-1).tolist()
     text = (f"{CURVE_TAG} points={k}\n" + _v_lines(X) + ("l %d %d\n" * (k - 1)) % tuple(seg))
-    _atomic_write(path, text)
+    atomic_write(path, text)

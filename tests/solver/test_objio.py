@@ -230,3 +230,43 @@ def test_write_failure_during_replace_leaves_no_temp(tmp_path, monkeypatch):
     with pytest.raises(InputError, match="No space left"):
         objio.write_web_obj(tmp_path / "w.obj", tricky_web(2, 2), "AGG")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_byte_order_mark_is_not_part_of_the_first_line(tmp_path):
+    """A UTF-8 BOM glued onto the first line hid its 'v' (a 36-point curve
+    read as 35) or the web header."""
+    X = tricky_web(1, 6)[0]
+    f = tmp_path / "c.obj"
+    f.write_bytes(b"\xef\xbb\xbf" + "".join("v %r %r %r\n" % tuple(p) for p in X.tolist()).encode())
+    assert np.array_equal(objio.read_curve_obj(f), X)
+    w = tmp_path / "w.obj"
+    P = tricky_web(3, 4)
+    objio.write_web_obj(w, P, "AAG")
+    w.write_bytes(b"\xef\xbb\xbf" + w.read_bytes())
+    Q, h = objio.read_web_obj(w)  # no --cols needed: the header is seen
+    assert np.array_equal(Q, P) and h == {"kind": "AAG", "rows": 3, "cols": 4}
+
+
+def test_written_files_get_the_umask_mode(tmp_path):
+    """Written like any other file (0666 less the umask), not mkstemp's 0600."""
+    import os
+    import stat
+    old = os.umask(0o027)
+    try:
+        objio.write_web_obj(tmp_path / "w.obj", tricky_web(2, 2), "GGG")
+        objio.write_curve_obj(tmp_path / "c.obj", tricky_web(1, 3)[0])
+        objio.atomic_write(tmp_path / "r.json", "{}\n")
+    finally:
+        os.umask(old)
+    for name in ("w.obj", "c.obj", "r.json"):
+        assert stat.S_IMODE((tmp_path / name).stat().st_mode) == 0o640, name
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["c.obj", "r.json", "w.obj"]
+
+
+def test_headerless_message_names_the_flag_and_blenders_field(tmp_path):
+    f = tmp_path / "x.obj"
+    f.write_text("v 0 0 0\nv 1 0 0\n")
+    with pytest.raises(InputError) as e:
+        objio.read_web_obj(f)
+    msg = one_line(e)
+    assert "row length" in msg and "--cols N" in msg and "Columns in Blender's Import Web OBJ" in msg
