@@ -2,6 +2,8 @@
 """Build Web: a new web object from the settings in ``scene.gridshell``."""
 from __future__ import annotations
 
+import numpy as np
+
 import bpy
 
 from ..solver import design as DS
@@ -15,18 +17,25 @@ PRESET_KEYS = ("kind", "cols", "rows", "iterations", "tolerance", "lambda_fair",
                "faces")
 
 
+def f32(x: float) -> float:
+    """The shortest decimal that is the same single-precision number: Blender
+    keeps float properties in float32, so 0.002 reads back as
+    0.0020000000949949026; a design file should say 0.002."""
+    return float(str(np.float32(x)))
+
+
 def design_from_settings(gs) -> dict:
     """The design dict (command-line keys) of the settings, without inputs.
     Weights at the solver's default are left out (not given), as the command
     line does when their flags are absent."""
     w, given = webstate.weights_and_given(gs)
     d = {"kind": gs.kind, "cols": gs.cols, "rows": gs.rows, "iterations": gs.iterations,
-         "tolerance": gs.tolerance, "flip-side": bool(gs.flip_side),
-         "width-start": gs.width_start, "width-end": gs.width_end,
-         "tilt-start": gs.tilt_start, "tilt-end": gs.tilt_end}
+         "tolerance": f32(gs.tolerance), "flip-side": bool(gs.flip_side),
+         "width-start": f32(gs.width_start), "width-end": f32(gs.width_end),
+         "tilt-start": f32(gs.tilt_start), "tilt-end": f32(gs.tilt_end)}
     for attr in ("fair", "appro", "guide"):
         if attr in given:
-            d[f"lambda-{attr}"] = getattr(w, attr)
+            d[f"lambda-{attr}"] = f32(getattr(w, attr))
     return d
 
 
@@ -100,7 +109,7 @@ def make_build_job(context, faces=None):
     pg.design = webstate.design_json(d, names)
     pg.iterations, pg.tolerance = d["iterations"], d["tolerance"]
     pg.lambda_fair, pg.lambda_appro, pg.lambda_guide = gs.lambda_fair, gs.lambda_appro, gs.lambda_guide
-    pg.warning = "; ".join(notes)
+    pg.warning = webstate.WARNING_SEP.join(notes)
     webstate.store(obj, session, reset=True)
 
     def steps():
@@ -121,8 +130,8 @@ def make_build_job(context, faces=None):
             gw = ""
         if gw:
             notes.append(gw)
-        own = [p for p in o.gridshell.warning.split("; ") if p.startswith(webstate.OWN_WARNINGS)]
-        o.gridshell.warning = "; ".join(notes + own)
+        own = [p for p in webstate.warning_parts(o.gridshell) if p.startswith(webstate.OWN_WARNINGS)]
+        o.gridshell.warning = webstate.WARNING_SEP.join(notes + own)
         webmesh.select_only(ctx, o)
         job.finish_message = "built " + webstate.summary(o)
         for note in notes:

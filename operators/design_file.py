@@ -34,12 +34,43 @@ def save_design(gs, path) -> dict:
     return d
 
 
+def check_design(d: dict) -> None:
+    """The command line's own checks of a design file's values
+    (:func:`solver.design.normalize`), so that Load Design refuses what
+    ``python -m solver design --config`` refuses. A design file for the panel
+    need not name an input or a row count: stand-ins fill those for the check."""
+    probe = {k.replace("_", "-"): v for k, v in d.items()}
+    for key in ("curve", "strip", "web", "curve2", "guide", "out", "report"):
+        probe.pop(key, None)
+    probe.setdefault("kind", "GGG")
+    probe.setdefault("rows", 2)
+    probe["curve"] = "design-file-check.obj"  # never read: normalize only checks values
+    DS.normalize(probe)
+
+
+def _check_ranges(gs, values: dict) -> None:
+    """InputError for a value outside the panel setting's range (Blender
+    would clamp it silently: cols 2 would become 4)."""
+    props = gs.bl_rna.properties
+    for prop, v in values.items():
+        rna = props[prop]
+        if rna.type not in ("INT", "FLOAT") or isinstance(v, bool):
+            continue
+        key = next(k for k, p in SETTING_OF_KEY.items() if p == prop)
+        if rna.type == "INT" and float(v) != int(float(v)):
+            raise InputError(f"{key} must be a whole number, not {v!r}")
+        if not rna.hard_min <= float(v) <= rna.hard_max:
+            raise InputError(f"{key} {v!r} is outside the range of the panel's setting "
+                             f"({rna.hard_min:g} to {rna.hard_max:g})")
+
+
 def apply_design(gs, d: dict) -> list:
     """Set the settings from a design dict (command-line keys). Returns the
     keys that were not applied (inputs such as curve paths, solver-only keys).
     InputError for an unknown key or a bad value."""
     from .props import DEFAULT_WEIGHTS
 
+    check_design(d)
     skipped = []
     values = {}
     for k, v in d.items():
@@ -60,6 +91,7 @@ def apply_design(gs, d: dict) -> list:
         values["kind"] = str(values["kind"]).upper()
         if values["kind"] not in ("GGG", "AGG", "AAG"):
             raise InputError(f"kind must be one of GGG, AGG, AAG, not {d.get('kind')!r}")
+    _check_ranges(gs, values)
     old = {p: getattr(gs, p) for p in values}
     try:
         for prop, v in values.items():

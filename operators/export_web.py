@@ -19,6 +19,7 @@ def web_positions(obj) -> np.ndarray:
     the mesh shows them, else the mesh's coordinates)."""
     P = webstate.load_session(obj).P
     M = readers.world_matrix(obj)
+    readers.check_scale(obj, M)
     if not np.array_equal(M, np.eye(4)):
         P = readers.to_world(P.reshape(-1, 3), M).reshape(P.shape)
     return P

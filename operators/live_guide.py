@@ -77,6 +77,8 @@ def fresh_guide(obj, session, depsgraph, angle: float = 0.0, rotation: float = 0
         raise InputError(f"web '{obj.name}' was built without a guide curve")
     name = guide_name(obj)
     gob = bpy.data.objects.get(name) if name else None
+    if gob is not None and depsgraph.scene.objects.get(gob.name) is not gob:
+        gob = None  # Delete unlinks it from the scene; a pointer may keep it in bpy.data
     if gob is None:
         raise GuideMissing(f"the guide curve {repr(name) if name else ''} of web '{obj.name}' "
                            "was deleted (or renamed)")
@@ -128,11 +130,7 @@ def set_guide_warning(obj, session, extra: str = "") -> None:
         w = checks.guide_warning(session.P, session.kind, session.guide) if session else ""
     except Exception:  # noqa: BLE001 - a check must never lose the web
         w = ""
-    parts = [p for p in pg.warning.split("; ") if p and not p.startswith(_OWN_WARNINGS)]
-    parts += [x for x in (extra, w) if x]
-    new = "; ".join(parts)
-    if pg.warning != new:
-        pg.warning = new
+    webstate.replace_warnings(pg, _OWN_WARNINGS, (extra, w))
 
 
 # ---------------------------------------------------------------------------

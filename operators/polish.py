@@ -30,7 +30,15 @@ class GRIDSHELL_OT_polish(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context):
-        return poll_active_web(cls, context)
+        if not poll_active_web(cls, context):
+            return False
+        kind = active_web(context).gridshell.kind
+        if kind != "GGG":
+            # isometric editing (and so Polish) is GGG only: grey the button out
+            cls.poll_message_set(f"Polish follows isometric editing of GGG webs; this web is {kind} "
+                                 "(use Optimize)")
+            return False
+        return True
 
     def execute(self, context):
         t0 = time.perf_counter()

@@ -25,6 +25,8 @@ import json
 
 import numpy as np
 
+import bpy
+
 from .. import solver as S
 from ..solver import design as DS
 from ..solver import meshcheck as MC
@@ -130,6 +132,16 @@ def settings_of(obj) -> S.Settings:
 NO_ACTIVE_WEB = "no active Gridshell web: select one (make it the active object)"
 
 
+def shared_mesh_users(obj) -> list:
+    """Names of the other objects that use ``obj``'s mesh. Each web object
+    keeps its own solver state, so on a shared mesh a solve of one changes
+    the other's geometry behind its state."""
+    me = obj.data
+    if me is None or me.users <= 1:
+        return []
+    return [o.name for o in bpy.data.objects if o.data is me and o is not obj]
+
+
 def load_session(obj, *, reset: bool = False) -> S.WebSession:
     """Rebuild the web's :class:`WebSession` from its stored state.
 
@@ -141,6 +153,12 @@ def load_session(obj, *, reset: bool = False) -> S.WebSession:
         raise InputError(NO_ACTIVE_WEB)
     pg = obj.gridshell
     st = obj.get(STATE_KEY)
+    shared = shared_mesh_users(obj)
+    if shared:
+        raise InputError(
+            f"web '{obj.name}' shares its mesh with {', '.join(repr(o) for o in shared)} (a linked "
+            "duplicate): make it single-user first (Object > Relations > Make Single User > "
+            "Object & Data), or duplicate with Shift+D")
     if st is None or "P" not in st:
         raise InputError(f"'{obj.name}' has no stored solver state: build a new web from its curve")
     n = int(st["cols"])
@@ -193,7 +211,7 @@ def evaluate_and_show(obj, session=None, seconds=None) -> S.Evaluation:
     if seconds is not None:
         pg.seconds = float(seconds)
     webmesh.write_errors(obj.data, ev.vertex_error)
-    notes = [intersection_warning(P)]
+    notes = [intersection_warning(P), precision_warning(obj, P, ev)]
     if session is not None and getattr(session, "stopped", None):
         notes.append(session.stopped)
     set_own_warnings(pg, notes)
@@ -202,7 +220,43 @@ def evaluate_and_show(obj, session=None, seconds=None) -> S.Evaluation:
 
 #: Prefixes of the warnings :func:`evaluate_and_show` owns in ``pg.warning``
 #: (others, e.g. the guide's, are kept).
-OWN_WARNINGS = ("self-intersection:", "growth stopped:")
+OWN_WARNINGS = ("self-intersection:", "growth stopped:", "single precision:")
+
+#: A web further from the world origin than this many times its size is
+#: checked for float32 rounding of its mesh (:func:`precision_warning`).
+FAR_FROM_ORIGIN = 10.0
+#: Angle error (degrees) the rounding may add before the panel says so.
+ROUNDING_DEG = 0.1
+
+
+def precision_warning(obj, P32, ev) -> str:
+    """The panel's warning when the mesh's single-precision coordinates make
+    the web measurably less accurate than its stored double-precision state,
+    or "". P32: (m, n, 3) the mesh coordinates, ev: their evaluation.
+
+    A web's mesh is in world coordinates (float32): 1 km from the origin they
+    are rounded to 6e-5, which turns the planes of nearly straight geodesics
+    by degrees on 0.1 m edges. Only webs far from the origin (relative to
+    their size) are checked, by evaluating the stored doubles too."""
+    try:
+        scale = float(np.abs(P32).max())
+        if not ev.bbd > 0 or scale < FAR_FROM_ORIGIN * ev.bbd:
+            return ""
+        st = obj.get(STATE_KEY)
+        if st is None or "P" not in st or len(st["P"]) != P32.size:
+            return ""
+        P64 = _arr(st, "P").reshape(P32.shape)
+        ev64 = S.evaluate(P64, obj.gridshell.kind)
+    except Exception:  # noqa: BLE001 - a check must never lose the web
+        return ""
+    a32 = max(ev.angle_deg[f]["max"] for f in FAMILIES)
+    a64 = max(ev64.angle_deg[f]["max"] for f in FAMILIES)
+    if a32 - a64 < ROUNDING_DEG:
+        return ""
+    return (f"single precision: the web lies {scale:.3g} from the world origin ({scale / ev.bbd:.0f}× "
+            f"its size), where Blender's float32 mesh coordinates raise its angle errors to "
+            f"{a32:.3g}° (the stored double-precision web, which Export Web OBJ and the "
+            f"fabrication outputs use: {a64:.3g}°); model it near the world origin")
 
 
 def intersection_warning(P) -> str:
@@ -218,13 +272,29 @@ def intersection_warning(P) -> str:
             "are flipped (Select Offending Faces shows them)")
 
 
-def set_own_warnings(pg, notes):
-    """Replace this module's warnings in ``pg.warning``, keep the others."""
-    parts = [p for p in pg.warning.split("; ") if p and not p.startswith(OWN_WARNINGS)]
+#: Separator of the warnings in ``pg.warning``: a line break, because the
+#: messages themselves contain "; " (splitting on it left halves behind).
+WARNING_SEP = "\n"
+
+
+def warning_parts(pg) -> list:
+    """The separate warnings in ``pg.warning``."""
+    return [p for p in pg.warning.split(WARNING_SEP) if p]
+
+
+def replace_warnings(pg, prefixes: tuple, notes) -> None:
+    """Drop the warnings starting with one of ``prefixes`` from
+    ``pg.warning``, keep the others and append ``notes`` (empty ones skipped)."""
+    parts = [p for p in warning_parts(pg) if not p.startswith(prefixes)]
     parts += [n for n in notes if n]
-    new = "; ".join(parts)
+    new = WARNING_SEP.join(parts)
     if pg.warning != new:
         pg.warning = new
+
+
+def set_own_warnings(pg, notes):
+    """Replace this module's warnings in ``pg.warning``, keep the others."""
+    replace_warnings(pg, OWN_WARNINGS, notes)
 
 
 def summary(obj) -> str:

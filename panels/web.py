@@ -50,7 +50,10 @@ class GRIDSHELL_PT_web(GridshellPanel, bpy.types.Panel):
         if pg.warning:
             col = layout.column()
             col.alert = True
-            draw_message(col, pg.warning, icon="ERROR")
+            from ..operators import webstate  # lazily: panels load without the solver
+
+            for part in webstate.warning_parts(pg):
+                draw_message(col, part, icon="ERROR")
 
         col = layout.column(align=True)
         col.prop(pg, "iterations")

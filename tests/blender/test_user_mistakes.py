@@ -1,0 +1,159 @@
+"""What users do that the add-on must answer clearly (found by a QA pass):
+webs far from the world origin, linked duplicates, objects deleted with the
+Delete key (unlinked, still in bpy.data), design files the command line
+refuses, Polish on a web it cannot polish, flattened objects."""
+from __future__ import annotations
+
+import json
+import sys
+
+import numpy as np
+import pytest
+
+import bpy
+
+from gs_helpers import (GUIDE, MODULE, build, configure, coords, datablock_counts, make_curve,
+                        stored_P)
+
+
+def mod(name):
+    return sys.modules[f"{MODULE}.operators.{name}"]
+
+
+def unlink(obj):
+    """What the Delete key does to an object a pointer property still uses:
+    it leaves the scene but stays in bpy.data."""
+    for coll in list(obj.users_collection):
+        coll.objects.unlink(obj)
+
+
+# --- far from the world origin -----------------------------------------------
+
+def test_a_web_far_from_the_origin_warns_about_single_precision():
+    """The mesh holds world coordinates in float32 (issue 3: identity
+    transform). 10 km out they are rounded to 1e-3, which on this arc's
+    0.2 edges adds degrees of angle error: the panel says so and names
+    the accurate stored web; near the origin it says nothing."""
+    near = build(curve=make_curve("Near"), kind="GGG")
+    assert "single precision" not in near.gridshell.warning
+    far = build(curve=make_curve("Far", location=(1.0e4, 0.0, 0.0)), kind="GGG")
+    pg = far.gridshell
+    parts = mod("webstate").warning_parts(pg)
+    msg = next(p for p in parts if p.startswith("single precision:"))
+    assert "from the world origin" in msg and "near the world origin" in msg
+    # the stored doubles are the same web as near the origin, moved
+    np.testing.assert_allclose(stored_P(far) - [1.0e4, 0.0, 0.0], stored_P(near), atol=1e-8)
+    assert max(pg.angle_max) > max(near.gridshell.angle_max) + mod("webstate").ROUNDING_DEG
+
+
+# --- linked duplicates ---------------------------------------------------------
+
+def test_a_linked_duplicate_is_refused_and_both_webs_stay():
+    web = build(curve=make_curve(), kind="GGG")
+    dup = web.copy()  # Alt+D: a new object on the same mesh, with the same state
+    bpy.context.scene.collection.objects.link(dup)
+    before = coords(web).copy()
+    for obj in (dup, web):
+        bpy.context.view_layer.objects.active = obj
+        with pytest.raises(RuntimeError, match="linked duplicate"):
+            bpy.ops.gridshell.propagate(rows=1)
+        with pytest.raises(RuntimeError, match="Make Single User"):
+            bpy.ops.gridshell.reset()
+    assert np.array_equal(coords(web), before)
+    # once single-user, each continues on its own
+    dup.data = web.data.copy()
+    bpy.context.view_layer.objects.active = dup
+    assert bpy.ops.gridshell.propagate(rows=1) == {"FINISHED"}
+    assert dup.gridshell.rows == web.gridshell.rows + 1
+    assert np.array_equal(coords(web), before)
+
+
+# --- objects deleted with the Delete key ---------------------------------------
+
+def test_build_web_names_a_deleted_curve():
+    cu = make_curve("Arch")
+    configure(kind="GGG")
+    bpy.context.scene.gridshell.curve = cu
+    unlink(cu)
+    before = datablock_counts()
+    with pytest.raises(RuntimeError, match=r"'Arch' is not in the scene \(deleted\?\)"):
+        bpy.ops.gridshell.build_web()
+    assert datablock_counts() == before
+
+
+def test_resolve_after_the_guide_was_deleted_keeps_the_stored_guide():
+    web = build(curve=make_curve(), guide=make_curve("G", pts=GUIDE), kind="AGG")
+    g = bpy.data.objects["G"]
+    guide_before = np.array(web["gridshell_state"]["guide_points"].to_list())
+    unlink(g)  # the panel's Guide field still points to it
+    assert bpy.data.objects.get("G") is not None
+    LG = mod("live_guide")
+    with pytest.raises(LG.GuideMissing, match="deleted"):
+        LG.fresh_guide(web, mod("webstate").load_session(web), bpy.context.evaluated_depsgraph_get())
+    assert bpy.ops.gridshell.resolve() == {"FINISHED"}
+    assert np.array_equal(np.array(web["gridshell_state"]["guide_points"].to_list()), guide_before)
+
+
+def test_warnings_with_semicolons_are_replaced_whole():
+    """Warnings are kept one per line: the Live Guide message contains "; ",
+    and splitting on that left its second half behind after a Re-solve."""
+    WS = mod("webstate")
+    pg = build(curve=make_curve(), kind="GGG").gridshell
+    pg.warning = ""
+    WS.replace_warnings(pg, ("Live Guide:",), ["Live Guide: the guide was deleted; the web is unchanged "
+                                               "(turn Live Guide off)", "other note"])
+    assert WS.warning_parts(pg)[0].endswith("(turn Live Guide off)")
+    WS.replace_warnings(pg, ("Live Guide:",), [])
+    assert WS.warning_parts(pg) == ["other note"]
+
+
+# --- design files ---------------------------------------------------------------
+
+@pytest.mark.parametrize("content, word", [
+    ('{"kind": "GGG", "cols": 2}', "cols"),
+    ('{"kind": "GGG", "lambda-fair": NaN}', "lambda-fair"),
+    ('{"kind": "GGG", "rows": -5}', "rows"),
+    ('{"kind": "GGG", "rows": 1}', "rows"),
+    ('{"kind": "GGG", "cols": 20.7}', "cols"),
+    ('{"kind": "GGG", "tolerance": -1}', "tolerance"),
+    ('{"kind": "GGG", "tilt-start": 95}', "tilt-start"),
+])
+def test_load_design_refuses_what_the_command_line_refuses(tmp_path, content, word):
+    gs = configure(kind="AAG", rows=9, cols=20)
+    before = {k: getattr(gs, k) for k in ("kind", "rows", "cols", "lambda_fair", "tolerance")}
+    f = tmp_path / "bad.json"
+    f.write_text(content)
+    with pytest.raises(RuntimeError, match=word):
+        bpy.ops.gridshell.load_design(filepath=str(f))
+    assert {k: getattr(gs, k) for k in before} == before
+
+
+def test_save_design_writes_the_numbers_the_user_typed(tmp_path):
+    configure(kind="GGG", lambda_fair=0.002, tolerance=1e-5, width_start=0.7)
+    path = tmp_path / "d.json"
+    assert bpy.ops.gridshell.save_design(filepath=str(path)) == {"FINISHED"}
+    text = path.read_text()
+    d = json.loads(text)
+    assert d["lambda-fair"] == 0.002 and d["tolerance"] == 1e-05 and d["width-start"] == 0.7
+    assert "0.0020000000949949026" not in text
+
+
+# --- Polish and flattened objects ---------------------------------------------
+
+@pytest.mark.parametrize("kind", ["AGG", "AAG"])
+def test_polish_is_greyed_out_on_webs_it_cannot_polish(kind):
+    build(curve=make_curve(), kind=kind)
+    assert not bpy.ops.gridshell.polish.poll()
+    build(curve=make_curve("G2"), kind="GGG")
+    assert bpy.ops.gridshell.polish.poll()
+
+
+def test_a_curve_scaled_to_zero_is_named():
+    cu = make_curve("Flat", scale=(1.0, 0.0, 1.0))
+    configure(kind="GGG")
+    bpy.context.scene.gridshell.curve = cu
+    before = datablock_counts()
+    with pytest.raises(RuntimeError, match="'Flat' has a scale of 0"):
+        bpy.ops.gridshell.build_web()
+    assert datablock_counts() == before
+
