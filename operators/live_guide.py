@@ -77,7 +77,7 @@ def fresh_guide(obj, session, depsgraph, angle: float = 0.0, rotation: float = 0
         raise InputError(f"web '{obj.name}' was built without a guide curve")
     name = guide_name(obj)
     gob = bpy.data.objects.get(name) if name else None
-    if gob is not None and depsgraph.scene.objects.get(gob.name) is not gob:
+    if gob is not None and depsgraph.scene.objects.get(gob.name) != gob:
         gob = None  # Delete unlinks it from the scene; a pointer may keep it in bpy.data
     if gob is None:
         raise GuideMissing(f"the guide curve {repr(name) if name else ''} of web '{obj.name}' "

@@ -26,7 +26,7 @@ def in_scene(obj, scene, role: str = "curve") -> None:
     object from the scene, but a pointer property (the panel's Curve or
     Guide field) keeps it alive in ``bpy.data``: it then evaluates to
     nothing, and the message must say deleted, not empty."""
-    if scene is not None and scene.objects.get(obj.name) is not obj:
+    if scene is not None and scene.objects.get(obj.name) != obj:
         raise InputError(f"the {role} '{obj.name}' is not in the scene (deleted?): pick another "
                          "curve, or link it back into the scene")
 

@@ -32,7 +32,7 @@ def unlink(obj):
 def test_a_web_far_from_the_origin_warns_about_single_precision():
     """The mesh holds world coordinates in float32 (issue 3: identity
     transform). 10 km out they are rounded to 1e-3, which on this arc's
-    0.2 edges adds degrees of angle error: the panel says so and names
+    0.3 edges adds tens of degrees of angle error: the panel says so and names
     the accurate stored web; near the origin it says nothing."""
     near = build(curve=make_curve("Near"), kind="GGG")
     assert "single precision" not in near.gridshell.warning
