@@ -30,6 +30,10 @@ CLOSE_TOL = 1e-9
 #: the repeated-point test fail (false "coincide" / "folds over" messages).
 MAX_COORD = 1e50
 MIN_SIZE = 1e-50
+#: A curve that turns by more than this at a vertex (degrees; 180 = the
+#: polyline reverses) doubles back on itself: its first strip and every row
+#: grown from it fold there (flipped quads that the solver calls converged).
+MAX_TURN_DEG = 170.0
 
 
 def _as_curve(X, name="curve", min_points=1):
@@ -224,6 +228,9 @@ def check_magnitude(X, name="curve"):
         raise InputError(f"{name} has coordinates up to {big:.3g}, beyond the {MAX_COORD:.0e} the "
                          "solver computes with: rescale it (change the modelling unit)")
     size = float(np.abs(X.max(axis=0) - X.min(axis=0)).max())
+    if size == 0:  # not a scale problem: rescaling cannot separate them
+        raise InputError(f"all points of {name} coincide: give distinct points (an object "
+                         "scale of 0 collapses them)")
     if size < MIN_SIZE:
         raise InputError(f"{name} spans only {size:.3g}, below the {MIN_SIZE:.0e} the solver "
                          "computes with: rescale it (change the modelling unit)")
@@ -235,9 +242,11 @@ def check_curve(X, name="curve", min_points=4, cyclic=False, straight_tol=1e-6):
     InputError (one line, naming the point) for: a wrong shape; NaN or inf;
     fewer than ``min_points`` points; coordinates outside the range the
     solver computes with (:func:`check_magnitude`); two consecutive points
-    that coincide (within 1e-9 of the curve's size); a closed curve (first
-    point equals the last within 1e-9 of its size, or ``cyclic=True``); a
-    straight curve (every point within ``straight_tol`` × size of one line).
+    that coincide (within 1e-9 of the curve's size); a curve that turns back
+    on itself (turning angle above MAX_TURN_DEG at a point); a closed curve
+    (first point equals the last within 1e-9 of its size, or
+    ``cyclic=True``); a straight curve (every point within ``straight_tol`` ×
+    size of one line).
     """
     X = _as_curve(X, name)
     bad = ~np.isfinite(X).all(axis=1)
@@ -255,6 +264,14 @@ def check_curve(X, name="curve", min_points=4, cyclic=False, straight_tol=1e-6):
     if rep.any():
         j = int(np.argmax(rep))
         raise InputError(f"{name} repeats a point: points {j} and {j + 1} coincide; remove one of them")
+    u = np.diff(X, axis=0) / e[:, None]
+    back = np.sum(u[:-1] * u[1:], axis=1) < np.cos(np.radians(MAX_TURN_DEG))
+    if back.any():
+        j = int(np.argmax(back)) + 1
+        turn = float(np.degrees(np.arccos(np.clip(np.dot(u[j - 1], u[j]), -1.0, 1.0))))
+        raise InputError(
+            f"{name} turns back on itself at point {j} (by {turn:.0f} degrees, more than "
+            f"{MAX_TURN_DEG:.0f}): the web would fold there; remove or move that point")
     if np.linalg.norm(X[-1] - X[0]) <= CLOSE_TOL * size:
         raise InputError(
             f"{name} is closed (its last point {k - 1} equals its first): the solver needs an open curve; "
@@ -267,3 +284,46 @@ def check_curve(X, name="curve", min_points=4, cyclic=False, straight_tol=1e-6):
         raise InputError(
             f"{name} is straight (all {k} points on one line): a web needs a curved first curve; bend it")
     return X
+
+
+def check_web(P, name="the web", straight_tol=1e-6):
+    """Validate a web or strip P (m, n, 3) given as input; return it as float64.
+
+    InputError (one line) for: a wrong shape; NaN or inf; coordinates
+    outside the range the solver computes with (:func:`check_magnitude`);
+    two neighbouring vertices of a row or a column that coincide (within
+    1e-9 of the web's size: a zero-length edge, on which the energy's unit
+    edges are undefined, so every solver step is rejected); all points
+    within ``straight_tol`` × size of one line (no surface at all). The
+    vertex is named by index i = r·n + c, row and column.
+    """
+    P = np.asarray(P, dtype=np.float64)
+    if P.ndim != 3 or P.shape[2] != 3:
+        raise InputError(f"{name} has shape {P.shape}: a web is a (rows, cols, 3) array")
+    m, n = P.shape[:2]
+    X = P.reshape(-1, 3)
+    bad = ~np.isfinite(X).all(axis=1)
+    if bad.any():
+        j = int(np.argmax(bad))
+        raise InputError(f"{name} has a NaN or infinite coordinate at vertex {j} "
+                         f"(row {j // n}, column {j % n}): fix the web")
+    check_magnitude(X, name)
+    tol = CLOSE_TOL * _size(X)
+    for axis, what, (dr, dc) in ((1, "row", (0, 1)), (0, "column", (1, 0))):
+        if P.shape[axis] < 2:
+            continue
+        e = np.linalg.norm(np.diff(P, axis=axis), axis=2)
+        zero = e <= tol
+        if zero.any():
+            r, c = np.unravel_index(int(np.argmax(zero)), zero.shape)
+            r2, c2 = r + dr, c + dc
+            raise InputError(
+                f"{name} has a zero-length {what} edge: vertex {r2 * n + c2} (row {r2}, column {c2}) "
+                f"coincides with vertex {r * n + c} (row {r}, column {c}); move or remove it")
+    Y = X - X.mean(axis=0)
+    axis = np.linalg.eigh(Y.T @ Y)[1][:, -1]  # principal axis (3 x 3: cheap for any web)
+    dist = np.linalg.norm(Y - np.outer(Y @ axis, axis), axis=1)
+    if dist.max() <= straight_tol * _size(X):
+        raise InputError(f"all {len(X)} points of {name} lie on one line: a web needs a surface; "
+                         "check the file (or its --cols)")
+    return P

@@ -301,3 +301,68 @@ def test_coordinates_beyond_the_computable_range_are_rejected(scale, msg):
         curves.check_curve(X, name="V_0")
     curves.check_curve(helix() * 1e40)
     curves.check_curve(helix() * 1e-40)
+
+
+def test_curve_that_turns_back_is_rejected_naming_the_point():
+    """Point 3 equal to point 1: the polyline reverses at point 2 and the web
+    grown from it folds (flipped quads reported as converged)."""
+    X = helix(12)
+    X[3] = X[1]
+    with pytest.raises(InputError, match=r"V_0 turns back on itself at point 2 \(by 180 degrees") as e:
+        curves.check_curve(X, "V_0")
+    assert "\n" not in str(e.value)
+    # a sharp corner of 171 degrees is refused, one of 169 accepted
+    for turn, bad in ((171.0, True), (169.0, False)):
+        a = np.radians(turn)  # the second edge turns by `turn` from the first
+        p2 = np.array([1 + np.cos(a), np.sin(a), 0.0])
+        Y = np.array([[0, 0, 0], [1, 0, 0], p2, p2 + [0.0, 1.0, 0.3]])
+        if bad:
+            with pytest.raises(InputError, match="turns back on itself at point 1 \\(by 171 degrees"):
+                curves.check_curve(Y, "V_0")
+        else:
+            curves.check_curve(Y, "V_0")
+
+
+@pytest.mark.parametrize("scale", [0.0, 1.0])
+def test_coincident_points_are_named_as_such(scale):
+    """All points equal (or an object scale of 0): not a unit problem, so no
+    "rescale it"."""
+    X = helix() * scale + (0.0 if scale else 2.5)
+    if scale:
+        X[:] = X[0]
+    with pytest.raises(InputError, match=r"^all points of V_0 coincide") as e:
+        curves.check_curve(X, "V_0")
+    assert "rescale" not in str(e.value)
+    with pytest.raises(InputError, match=r"^all points of the web coincide"):
+        curves.check_web(np.zeros((3, 4, 3)))
+
+
+def grid_web(m=5, n=6):
+    r, c = np.meshgrid(np.arange(m, dtype=float), np.arange(n, dtype=float), indexing="ij")
+    return np.stack([c, r, 0.1 * (c - 2.5) ** 2 + 0.05 * r * r], axis=2)
+
+
+def test_check_web_refuses_zero_length_edges_and_lines():
+    P = grid_web()
+    assert curves.check_web(P).dtype == np.float64
+    Q = P.copy()
+    Q[2, 4] = Q[2, 3]
+    with pytest.raises(InputError, match=r"zero-length row edge: vertex 16 \(row 2, column 4\) coincides "
+                                         r"with vertex 15 \(row 2, column 3\)"):
+        curves.check_web(Q)
+    Q = P.copy()
+    Q[3, 0] = Q[2, 0]
+    with pytest.raises(InputError, match=r"zero-length column edge: vertex 18 \(row 3, column 0\) coincides "
+                                         r"with vertex 12 \(row 2, column 0\)"):
+        curves.check_web(Q)
+    t = np.linspace(0, 1, 30).reshape(5, 6)
+    with pytest.raises(InputError, match="lie on one line"):
+        curves.check_web(np.stack([t, 2 * t, -t + 1], axis=2))
+    with pytest.raises(InputError, match="NaN or infinite coordinate at vertex 7 \\(row 1, column 1\\)"):
+        Q = P.copy()
+        Q[1, 1, 2] = np.inf
+        curves.check_web(Q)
+    with pytest.raises(InputError, match="coordinates up to"):
+        curves.check_web(P * 1e300)
+    for name in ("GGG.obj", "AAG.obj", "AGG.obj"):
+        curves.check_web(objio.read_web_obj(ref(name), cols=36)[0])
