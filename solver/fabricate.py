@@ -388,6 +388,23 @@ class Fabrication:
         }
 
 
+def _check_trim_in_web(trim, m, n):
+    """InputError for a trim bound outside the m x n web (a typo such as
+    V:2:300 on a 42-row web was kept silently, as if it were V:2:40).
+    Bounds on the boundary rows and columns are accepted (Trim from
+    Selection may pick boundary vertices); the message gives the inner
+    range, where the slats are."""
+    whole = {"V": (0, m - 1), "U": (0, n - 1), "W": (1 - m, n - 1)}
+    inner = {"V": (1, m - 2), "U": (1, n - 2), "W": (3 - m, n - 3)}
+    what = {"V": "rows", "U": "columns", "W": "diagonals c - r"}
+    for f, (lo, hi) in trim.items():
+        a, b = whole[f]
+        if lo < a or hi > b:
+            raise InputError(f"trim {f}:{lo}:{hi} reaches beyond this {m} x {n} web: its {what[f]} "
+                             f"are {a}..{b}, the inner ones (the slats) {inner[f][0]}..{inner[f][1]}; "
+                             f"give {f} bounds within {a}..{b}")
+
+
 def fabricate(P, kind, every=1, trim=None, width=None, thickness=None, material=None,
               unit_scale=1.0, normals=None, shift=None, r0=None, c0=None, check=True):
     """Flat slats, node schedule and checks of web ``P`` (m, n, 3).
@@ -437,6 +454,7 @@ def fabricate(P, kind, every=1, trim=None, width=None, thickness=None, material=
     if not (np.isfinite(unit_scale) and unit_scale > 0):
         raise InputError(f"unit scale must be a positive number of metres per unit, not {unit_scale!r}")
     trim = SL.parse_trim(trim)
+    _check_trim_in_web(trim, m, n)
     mat = parse_material(material)
     if shift is not None:
         shift = str(shift).upper()

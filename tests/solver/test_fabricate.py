@@ -463,3 +463,21 @@ def test_outdir_writes_all_or_nothing(tmp_path):
         outdir.check(str(tmp_path / "file"))
     with pytest.raises(InputError, match="does not exist"):
         outdir.check(str(tmp_path / "no" / "such"))
+
+
+def test_trim_beyond_the_web_is_refused_with_the_valid_range(tmp_path):
+    """V:2:300 on a web of 40 inner rows was taken as V:2:40 without a word."""
+    P = an.cylinder_ggg(12, 14)
+    for trim, words in (("V:2:300", "rows are 0..11, the inner ones (the slats) 1..10"),
+                        ("U:-1:5", "columns are 0..13, the inner ones (the slats) 1..12"),
+                        ("W:-20:3", "diagonals c - r are -11..13")):
+        with pytest.raises(InputError, match="reaches beyond this 12 x 14 web") as e:
+            F.fabricate(P, "GGG", trim=trim)
+        assert words in str(e.value) and trim in str(e.value)
+    # the whole web, boundary included (Trim from Selection may pick it), is fine
+    F.fabricate(P, "GGG", trim="V:0:11,U:0:13,W:-11:13", check=False)
+    web = tmp_path / "web.obj"
+    objio.write_web_obj(web, P, "GGG")
+    r = run(web, "--trim", "V:2:300", "--out", tmp_path / "fab")
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "0..11" in r.stderr
+    assert not (tmp_path / "fab").exists()
