@@ -51,9 +51,114 @@ CHOICES = {
 POLISH_ROUNDS = 3
 
 
+#: Keys by the type of their value (the JSON design file's types).
+INPUT_KEYS = ("curve", "curve2", "guide", "strip", "web")
+OUTPUT_KEYS = ("out", "report")
+INT_KEYS = ("rows", "cols", "iterations", "optimize-every", "sweeps")
+FLOAT_KEYS = ("tolerance", "lambda-fair", "lambda-appro", "lambda-guide", "width-start",
+              "width-end", "tilt-start", "tilt-end", "guide-angle", "guide-rotation")
+BOOL_KEYS = ("flip-side", "quiet")
+
+
+def _shown(v) -> str:
+    """A value as the design file spells it, for messages (one short line)."""
+    if v is None:
+        return "null"
+    if isinstance(v, (bool, np.bool_)):
+        return "true" if v else "false"
+    if isinstance(v, np.ndarray):
+        return f"an array of shape {v.shape}"
+    text = json.dumps(v) if isinstance(v, (str, int, float, list, dict)) else repr(v)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def _null(key):
+    return InputError(f"{key} must not be null: leave the key out for its default "
+                      f"({_shown(DEFAULTS[key])})")
+
+
+def _input_value(key, v):
+    """An input: a file path (str or path-like), or for Python callers an
+    array ((k, 3) for curves, (m, n, 3) for strips and webs)."""
+    if v is None or isinstance(v, str) or hasattr(v, "__fspath__"):
+        return v
+    web = key in ("strip", "web")
+    if isinstance(v, (np.ndarray, list, tuple)):
+        try:
+            A = np.asarray(v, dtype=np.float64)
+        except (TypeError, ValueError):
+            A = None
+        if A is not None and (A.ndim == 3 and A.shape[2] == 3 if web else A.ndim == 2 and A.shape[1] == 3):
+            return v if isinstance(v, np.ndarray) else A
+    raise InputError(f"{key} must be a file path (a string), not {_shown(v)}")
+
+
+def _whole(key, v):
+    """An integer key's value: an int, an integral float (4.0) or a string of
+    digits (as the design files of earlier versions held); not a bool."""
+    if v is None:
+        raise _null(key)
+    if isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_)):
+        return int(v)
+    if isinstance(v, (float, np.floating)) and np.isfinite(v) and float(v).is_integer():
+        return int(v)
+    if isinstance(v, str):
+        try:
+            return int(v.strip())
+        except ValueError:
+            pass
+    raise InputError(f"{key} must be a whole number, not {_shown(v)}")
+
+
+def _number(key, v):
+    """A number key's value: an int or float (or a numeric string); not a bool."""
+    ok = isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
+    if ok or isinstance(v, str):
+        try:
+            x = float(v)
+        except ValueError:
+            x = None
+        if x is not None:
+            if not np.isfinite(x):
+                raise InputError(f"{key} must be finite, not {v!r}")
+            return x
+    raise InputError(f"{key} must be a number, not {_shown(v)}")
+
+
+def check_types(design: dict) -> None:
+    """InputError naming the first key of ``design`` (a design dict or a
+    loaded design file) whose value has the wrong JSON type: paths are
+    strings, integer keys whole numbers, booleans true or false, numbers
+    numbers. null means "not given" for keys whose default is null and is
+    refused for the others. Unknown keys are left to :func:`normalize`."""
+    for k, v in (design or {}).items():
+        key = str(k).replace("_", "-")
+        if key in INPUT_KEYS:
+            _input_value(key, v)
+        elif key in OUTPUT_KEYS:
+            if v is not None and not (isinstance(v, str) or hasattr(v, "__fspath__")):
+                raise InputError(f"{key} must be a file path (a string), not {_shown(v)}")
+        elif key in INT_KEYS:
+            if v is not None or DEFAULTS[key] is not None:
+                _whole(key, v)
+        elif key in FLOAT_KEYS:
+            if v is not None or DEFAULTS[key] is not None:
+                _number(key, v)
+        elif key in BOOL_KEYS:
+            if not isinstance(v, (bool, np.bool_)):
+                raise InputError(f"{key} must be true or false, not {_shown(v)}")
+        elif key in CHOICES:
+            if v is None and DEFAULTS[key] is not None:
+                raise _null(key)
+            if v is not None and not isinstance(v, str):
+                raise InputError(f"{key} must be one of {', '.join(CHOICES[key])} (a string), "
+                                 f"not {_shown(v)}")
+
+
 def normalize(design: dict) -> dict:
     """Design with every key present, dashes in keys, values checked.
-    Raises InputError naming a bad key or value."""
+    Raises InputError naming a bad key or value (:func:`check_types` for
+    the types). Without a kind, a --web or --strip file's header gives it."""
     out = dict(DEFAULTS)
     for k, v in (design or {}).items():
         key = k.replace("_", "-")
@@ -62,6 +167,11 @@ def normalize(design: dict) -> dict:
         if key not in DEFAULTS:
             raise InputError(f"unknown design key {k!r}: see `python -m solver design --help`")
         out[key] = v
+    check_types(out)
+    for key in INPUT_KEYS:
+        out[key] = _input_value(key, out[key])
+    for key in BOOL_KEYS:
+        out[key] = bool(out[key])
     for key, ch in CHOICES.items():
         v = out[key]
         if v is None:
@@ -70,31 +180,32 @@ def normalize(design: dict) -> dict:
         if v not in ch:
             raise InputError(f"{key} must be one of {', '.join(ch)}, not {out[key]!r}")
         out[key] = v
+    sources = [k for k in ("curve", "strip", "web") if out[k] is not None]
+    if out["kind"] is None and len(sources) == 1 and sources[0] != "curve" \
+            and (isinstance(out[sources[0]], str) or hasattr(out[sources[0]], "__fspath__")):
+        # the issue: "--kind may come from the header (a mismatch is an error)",
+        # as evaluate and fabricate do; the mismatch is read_web_obj's check
+        header = objio.read_web_header(out[sources[0]])
+        if header is not None:
+            out["kind"] = header["kind"]
     if out["kind"] is None:
         raise InputError("no web kind: give --kind GGG, AGG or AAG")
-    for key in ("rows", "cols", "iterations", "optimize-every", "sweeps"):
+    for key in INT_KEYS:
         if out[key] is not None:
-            try:
-                out[key] = int(out[key])
-            except (TypeError, ValueError):
-                raise InputError(f"{key} must be a whole number, not {out[key]!r}") from None
+            out[key] = _whole(key, out[key])
             if out[key] < 0:
                 raise InputError(f"{key} must not be negative ({out[key]})")
-    for key in ("tolerance", "lambda-fair", "lambda-appro", "lambda-guide", "width-start",
-                "width-end", "tilt-start", "tilt-end", "guide-angle", "guide-rotation"):
+    if out["optimize-every"] < 1:
+        raise InputError(f"optimize-every must be at least 1, not {out['optimize-every']} "
+                         "(it optimizes after every K new rows; --iterations 0 propagates only)")
+    for key in FLOAT_KEYS:
         if out[key] is not None:
-            try:
-                out[key] = float(out[key])
-            except (TypeError, ValueError):
-                raise InputError(f"{key} must be a number, not {out[key]!r}") from None
-            if not np.isfinite(out[key]):
-                raise InputError(f"{key} must be finite, not {out[key]!r}")
+            out[key] = _number(key, out[key])
     for key in ("lambda-fair", "lambda-appro", "lambda-guide", "tolerance"):
         if out[key] is not None and out[key] < 0:
             raise InputError(f"{key} must not be negative ({out[key]})")
     if out["cols"] is not None and out["cols"] < 4:
         raise InputError(f"cols must be at least 4, not {out['cols']}")
-    sources = [k for k in ("curve", "strip", "web") if out[k] is not None]
     if len(sources) != 1:
         raise InputError("give exactly one input: --curve F.obj, --strip F.obj or --web F.obj")
     if out["curve2"] is not None and out["curve"] is None:
@@ -108,13 +219,41 @@ def normalize(design: dict) -> dict:
     return out
 
 
+def ignored_options(d: dict) -> list:
+    """One warning line per option of the normalized design ``d`` that has no
+    effect on this run (set away from its default where the input or kind
+    makes no use of it)."""
+    out = []
+    if d["guide"] is None:
+        for key in ("guide-angle", "guide-rotation", "lambda-guide"):
+            if d[key] is not None:
+                out.append(f"warning: --{key} is ignored without --guide")
+    if d["curve"] is None or d["curve2"] is not None:
+        src = "--curve2" if d["curve"] is not None else "--strip" if d["strip"] is not None else "--web"
+        for key in ("flip-side", "width-start", "width-end", "tilt-start", "tilt-end"):
+            if d[key] != DEFAULTS[key]:
+                out.append(f"warning: --{key} is ignored with {src} (it shapes the first strip "
+                           "built from --curve alone)")
+    if d["curve"] is not None and d["diagonal"] == "mirrored":
+        out.append("warning: --diagonal mirrored is ignored with --curve (it says which way the W "
+                   "diagonals of a --strip or --web file run)")
+    if d["sweeps"] != DEFAULTS["sweeps"] and (d["kind"] == "GGG" or d["propagation"] == "offset"):
+        why = "GGG rows" if d["kind"] == "GGG" else "--propagation offset"
+        out.append(f"warning: --sweeps is ignored for {why} (no adjustment sweeps)")
+    return out
+
+
 def load_config(path: str) -> dict:
     """Read a JSON design file (keys: long flag names)."""
     try:
-        with open(path, encoding="utf-8") as fh:
+        with open(path, encoding="utf-8-sig") as fh:  # -sig: a byte-order mark is not JSON
             d = json.load(fh)
     except FileNotFoundError:
         raise InputError(f"design file not found: {path}") from None
+    except IsADirectoryError:
+        raise InputError(f"design file {path} is a directory: give a JSON file") from None
+    except UnicodeDecodeError:
+        raise InputError(f"design file {path} is not UTF-8 text: save it as JSON text") from None
     except json.JSONDecodeError as exc:
         raise InputError(f"design file {path} is not valid JSON: {exc}") from None
     if not isinstance(d, dict):
@@ -158,9 +297,12 @@ def _read_curve(path, cols, name):
     return X
 
 
-def build_session(d: dict, log=None):
+def build_session(d: dict, log=None, warn=None):
     """Build the :class:`WebSession` of a normalized design; returns
-    (session, info) with info = {"reversed", "diagonal"}."""
+    (session, info) with info = {"reversed", "diagonal"}. ``log`` gets
+    progress lines, ``warn`` (default: ``log``) notes the user should see
+    even when progress is off."""
+    warn = warn or log
     kind = d["kind"]
     info = {"reversed": False, "diagonal": "main"}
     guide_pts = None
@@ -205,9 +347,17 @@ def build_session(d: dict, log=None):
         if d["strip"] is not None and P.shape[0] != 2:
             raise InputError(f"--strip expects a 2-row strip, {path} has {P.shape[0]} rows "
                              "(use --web for a web)")
+        # the curves' degeneracy checks for webs: a zero-length edge leaves
+        # the energy's unit edges undefined (every solver step is rejected)
+        # and a web on one line has no surface; both ran to exit 0 before
+        CV.check_web(P, name="the web" if path == "the input web" else f"web file {path!r}")
         diag = d["diagonal"]
         if diag == "auto":
             diag = "main"
+            if P.shape[0] == 2 and warn:
+                # a strip has no interior vertex to test the diagonals on
+                warn("note: --diagonal auto takes the main diagonal (r, c) -> (r+1, c+1) for a "
+                     "2-row strip; --diagonal mirrored gives the other orientation")
             if P.shape[0] >= 3:
                 from .energy import evaluate
                 diag = evaluate(P, kind, "auto").diagonal
@@ -265,19 +415,28 @@ def polish(session: WebSession, log=None):
             log(f"polish: lowered λ_appro to {w.appro:g}, λ_guide to {w.guide:g}")
 
 
-def run(design: dict, log=None):
-    """Run a design end to end. Returns (session, report). Writes nothing."""
+def run(design: dict, log=None, warn=None):
+    """Run a design end to end. Returns (session, report). Writes nothing.
+
+    ``log`` gets progress lines; ``warn`` (default: ``log``) gets the lines
+    the user must see even without progress: ignored options
+    (:func:`ignored_options`), assumptions, growth stopping early, flipped
+    or crossing quads in the result."""
     t0 = time.perf_counter()
+    warn = warn or log
     d = normalize(design)
-    s, info = build_session(d, log)
+    if warn:
+        for line in ignored_options(d):
+            warn(line)
+    s, info = build_session(d, log, warn)
     m0 = s.shape[0]
     if d["rows"] < m0:
         raise InputError(f"--rows {d['rows']} is fewer than the {m0} rows the input already has")
     grow = d["rows"] - m0
     last = time.perf_counter()
     for what, val in s.grow_steps(grow):
-        if what == "stopped" and log:
-            log(val)
+        if what == "stopped" and warn:
+            warn(val)
         if what == "iteration" and log and time.perf_counter() - last > 1.0:
             log(f"row {val['rows']}/{d['rows']}: E_c {val['E_c']:.3g}")
             last = time.perf_counter()
@@ -309,8 +468,8 @@ def run(design: dict, log=None):
         "design": {k: (f"<array {'x'.join(map(str, v.shape))}>" if isinstance(v, np.ndarray) else v)
                    for k, v in d.items() if k not in ("quiet",)},
     })
-    if log and (checks["flipped_faces"] or checks["self_intersections"]):
-        log(f"warning: the web has {len(checks['flipped_faces'])} flipped quads and "
+    if warn and (checks["flipped_faces"] or checks["self_intersections"]):
+        warn(f"warning: the web has {len(checks['flipped_faces'])} flipped quads and "
             f"{len(checks['self_intersections'])} crossing quad pairs (report: checks); "
             "change the first strip, the guide or the rows")
     if log:

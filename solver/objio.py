@@ -41,8 +41,9 @@ _HEADER_FIELD = re.compile(r"(\w+)=(\S+)")
 
 # --------------------------------------------------------------------------- reading
 
-def _read_lines(path, what):
-    """Lines of a text file, or InputError for a missing/unreadable file."""
+def _read_lines(path, what, first_only=False):
+    """Lines of a text file (only the first with ``first_only``), or
+    InputError for a missing/unreadable file."""
     p = os.fspath(path)
     if not os.path.exists(p):
         raise InputError(f"{what} file {p!r} not found: check the path")
@@ -52,6 +53,8 @@ def _read_lines(path, what):
         # utf-8-sig: a byte-order mark (some Windows editors write one) would
         # otherwise glue onto the first line and hide a 'v' line or the header
         with open(p, "r", encoding="utf-8-sig") as fh:
+            if first_only:
+                return fh.readline().splitlines()
             return fh.read().splitlines()
     except UnicodeDecodeError:
         raise InputError(f"{what} file {p!r} is not a text OBJ file: export it as OBJ text") from None
@@ -204,6 +207,15 @@ def read_web_obj(path, cols=None, kind=None):
     return X.reshape(m, n, 3), out
 
 
+def read_web_header(path):
+    """The ``# gridshell-web`` header of a web OBJ file as a dict (``kind``,
+    ``rows``, ``cols``; ``kind`` None if it names none), or None for a file
+    without one. Reads the first line only. InputError for a missing or
+    unreadable file or a malformed header."""
+    lines = _read_lines(path, "web", first_only=True)
+    return _parse_header(lines[0], path) if lines else None
+
+
 def read_curve_obj(path):
     """Read a curve OBJ file: the ``v`` lines in file order, shape (k, 3) float64.
 
@@ -244,6 +256,23 @@ def _create_temp(d, base):
         except FileExistsError:
             continue
     raise FileExistsError(f"no free temporary file name in {d!r}")  # pragma: no cover
+
+
+def check_output_file(path, what="output"):
+    """Before any work: InputError (one line, ``what`` naming the option)
+    unless ``path`` can be written as a file: its directory exists and is
+    writable, and the path itself is not a directory."""
+    p = os.fspath(path)
+    if p == "":
+        raise InputError(f"{what} is an empty path: give a file name")
+    if os.path.isdir(p):
+        raise InputError(f"cannot write {what} {p!r}: it is a directory; give a file name in it")
+    d = os.path.dirname(os.path.abspath(p))
+    if not os.path.isdir(d):
+        raise InputError(f"cannot write {what} {p!r}: directory {d!r} does not exist; create it "
+                         "or give another path")
+    if not os.access(d, os.W_OK | os.X_OK):
+        raise InputError(f"cannot write {what} {p!r}: directory {d!r} is not writable")
 
 
 def atomic_write(path, text):

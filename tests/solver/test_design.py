@@ -453,3 +453,140 @@ def test_strip_input_takes_the_guide_alignment():
     raw = objio.read_curve_obj(ref("guideCurve.obj"))
     np.testing.assert_allclose(np.linalg.norm(np.diff(G, axis=0), axis=1),
                                np.linalg.norm(np.diff(raw, axis=0), axis=1), rtol=1e-12)
+
+
+# --------------------------------------------------------------------------- design file types
+
+C5 = "curve5.obj"  # only normalized, never read
+
+WRONG_TYPES = [
+    ({"curve": ["x"]}, "curve", "file path"),
+    ({"guide": ["x"]}, "guide", "file path"),
+    ({"curve": None, "web": 5}, "web", "file path"),
+    ({"curve": None, "web": [1, 2, 3]}, "web", "file path"),
+    ({"curve": None, "strip": {"a": 1}}, "strip", "file path"),
+    ({"out": 3}, "out", "file path"),
+    ({"report": 5}, "report", "file path"),
+    ({"iterations": None}, "iterations", "null"),
+    ({"tolerance": None}, "tolerance", "null"),
+    ({"sweeps": None}, "sweeps", "null"),
+    ({"optimize-every": None}, "optimize-every", "null"),
+    ({"propagation": None}, "propagation", "null"),
+    ({"flip-side": "false"}, "flip-side", "true or false"),
+    ({"flip-side": 1}, "flip-side", "true or false"),
+    ({"quiet": "yes"}, "quiet", "true or false"),
+    ({"rows": 4.7}, "rows", "whole number"),
+    ({"cols": 4.5}, "cols", "whole number"),
+    ({"rows": True}, "rows", "whole number"),
+    ({"lambda-fair": True}, "lambda-fair", "number"),
+    ({"lambda-fair": [1e-4]}, "lambda-fair", "number"),
+    ({"kind": 7}, "kind", "one of"),
+    ({"optimize-every": 0}, "optimize-every", "at least 1"),
+]
+
+
+@pytest.mark.parametrize("change,key,expected", WRONG_TYPES)
+def test_normalize_names_the_key_and_type_of_a_wrong_value(change, key, expected):
+    """Wrong JSON types in a design file were tracebacks ("web": 5), or taken
+    silently ("flip-side": "false" flipped the side, "rows": 4.7 became 4)."""
+    d = {"kind": "GGG", "curve": C5, "rows": 5, **change}
+    d = {k: v for k, v in d.items() if not (k == "curve" and v is None)}
+    with pytest.raises(InputError) as ei:
+        DS.normalize(d)
+    msg = str(ei.value)
+    assert "\n" not in msg and msg.startswith(key) and expected in msg, msg
+    if expected != "at least 1":
+        with pytest.raises(InputError):
+            DS.check_types(change)  # what Blender's Load Design can call on the file alone
+
+
+def test_normalize_accepts_integral_floats_and_json_booleans():
+    d = DS.normalize({"kind": "GGG", "curve": C5, "rows": 4.0, "cols": 36.0, "flip-side": False,
+                      "quiet": True, "lambda-guide": None, "tolerance": 0})
+    assert d["rows"] == 4 and isinstance(d["rows"], int) and d["cols"] == 36
+    assert d["flip-side"] is False and d["quiet"] is True and d["tolerance"] == 0.0
+    # Python callers may give point lists as well as arrays
+    d = DS.normalize({"kind": "GGG", "curve": curve5().tolist(), "rows": 4})
+    assert isinstance(d["curve"], np.ndarray) and d["curve"].shape == (36, 3)
+
+
+def test_kind_comes_from_a_web_files_header(tmp_path):
+    P, _ = objio.read_web_obj(ref("AAG.obj"), cols=36)
+    f = tmp_path / "aag.obj"
+    objio.write_web_obj(f, P[:4], "AAG")
+    assert DS.normalize({"web": str(f), "rows": 4})["kind"] == "AAG"
+    assert DS.normalize({"strip": str(f), "rows": 4})["kind"] == "AAG"
+    with pytest.raises(InputError, match="is a AAG web .*kind GGG"):  # a mismatch is an error
+        DS.run({"kind": "GGG", "web": str(f), "rows": 4, "iterations": 0})
+    g = tmp_path / "plain.obj"
+    g.write_text("".join("v %r %r %r\n" % tuple(p) for p in P[:4].reshape(-1, 3).tolist()))
+    with pytest.raises(InputError, match="no web kind"):
+        DS.normalize({"web": str(g), "rows": 4, "cols": 36})
+    with pytest.raises(InputError, match="not found"):
+        DS.normalize({"web": str(tmp_path / "nope.obj"), "rows": 4})
+
+
+def test_ignored_options_are_named():
+    base = {"kind": "AAG", "curve": C5, "rows": 5}
+    assert DS.ignored_options(DS.normalize(base)) == []
+    w = DS.ignored_options(DS.normalize({**base, "kind": "GGG", "guide-angle": 10, "guide-rotation": 5,
+                                         "lambda-guide": 0.2, "diagonal": "mirrored", "sweeps": 3}))
+    assert [l.split()[1] for l in w] == ["--guide-angle", "--guide-rotation", "--lambda-guide",
+                                         "--diagonal", "--sweeps"]
+    assert all(l.startswith("warning: ") and "ignored" in l for l in w)
+    w = DS.ignored_options(DS.normalize({"kind": "AAG", "web": "w.obj", "rows": 5, "flip-side": True,
+                                         "width-start": 0.5, "width-end": 1.0, "tilt-start": 2.0}))
+    assert [l.split()[1] for l in w] == ["--flip-side", "--width-start", "--tilt-start"]
+    assert all("with --web" in l for l in w)
+    w = DS.ignored_options(DS.normalize({**base, "curve2": "c2.obj", "tilt-end": 3.0}))
+    assert len(w) == 1 and "--tilt-end is ignored with --curve2" in w[0]
+    w = DS.ignored_options(DS.normalize({**base, "propagation": "offset", "sweeps": 20}))
+    assert len(w) == 1 and "--sweeps" in w[0] and "offset" in w[0]
+
+
+def test_run_warns_even_without_progress_log():
+    """--quiet (log=None) hid the flipped-quad warning; warnings go to warn."""
+    from tests import analytic
+
+    Q = analytic.cylinder_ggg(6, 8, h=0.1, radius=1.0)
+    Q[0, 0] = Q[1, 1] + 0.5 * (Q[1, 1] - Q[0, 0])
+    warns = []
+    DS.run({"kind": "GGG", "web": Q, "rows": 6, "iterations": 0, "guide-angle": 3.0},
+           log=None, warn=warns.append)
+    assert warns[0] == "warning: --guide-angle is ignored without --guide"
+    assert len(warns) == 2 and "flipped quads" in warns[1]
+
+
+def test_build_session_refuses_degenerate_webs_and_strips():
+    """A web with two coincident neighbours ran with every LM step rejected
+    (damping 1e133) and exited 0; an all-collinear one gave E_c 1360."""
+    P, _ = objio.read_web_obj(ref("GGG.obj"), cols=36)
+    Q = P[:6].copy()
+    Q[3, 5] = Q[3, 4]
+    with pytest.raises(InputError, match=r"zero-length row edge: vertex 113 \(row 3, column 5\)"):
+        DS.run({"kind": "GGG", "web": Q, "rows": 6})
+    Q = P[:6].copy()
+    Q[4] = Q[3]
+    with pytest.raises(InputError, match=r"zero-length column edge: vertex 144 \(row 4, column 0\)"):
+        DS.run({"kind": "GGG", "web": Q, "rows": 6})
+    t = np.linspace(0, 1, 6 * 36).reshape(6, 36, 1)
+    with pytest.raises(InputError, match="one line"):
+        DS.run({"kind": "GGG", "web": t * [[[1.0, 2.0, 3.0]]], "rows": 6})
+    S, _ = objio.read_web_obj(ref("AGG.obj"), cols=36)
+    S = S.copy()
+    S[1, 7] = S[0, 7]
+    with pytest.raises(InputError, match=r"zero-length column edge: vertex 43 \(row 1, column 7\)"):
+        DS.run({"kind": "AGG", "web": S, "rows": 3})
+
+
+def test_strip_input_notes_the_assumed_diagonal():
+    S, _ = objio.read_web_obj(ref("AGG.obj"), cols=36)
+    warns = []
+    _, rep = DS.run({"kind": "AGG", "strip": ref("AGG.obj"), "cols": 36, "rows": 2, "iterations": 0},
+                    warn=warns.append)
+    assert rep["diagonal"] == "main"
+    assert len(warns) == 1 and warns[0].startswith("note: ") and "--diagonal mirrored" in warns[0]
+    warns = []
+    DS.run({"kind": "AGG", "strip": ref("AGG.obj"), "cols": 36, "rows": 2, "iterations": 0,
+            "diagonal": "main"}, warn=warns.append)
+    assert warns == []
