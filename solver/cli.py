@@ -50,7 +50,9 @@ def _design_parser(sub):
     A("--lambda-appro", type=float)
     A("--lambda-guide", type=float)
     A("--approximate", choices=DS.CHOICES["approximate"])
-    A("--flip-side", action="store_const", const=True, default=None)
+    # --no-flip-side switches a design file's flip-side off
+    A("--flip-side", action=argparse.BooleanOptionalAction, default=None,
+      help="build the first strip on the other side of V_0")
     A("--width-start", type=float)
     A("--width-end", type=float)
     A("--tilt-start", type=float)
@@ -132,6 +134,40 @@ def _jsonable(x):
     return x
 
 
+def _same_file(a, b) -> bool:
+    """Whether paths a and b name one file (symlinks and hard links too)."""
+    try:
+        if os.path.exists(a) and os.path.exists(b):
+            return os.path.samefile(a, b)
+    except OSError:
+        pass
+    return os.path.realpath(a) == os.path.realpath(b)
+
+
+def _check_outputs(d, config):
+    """Before the run (which may take minutes): --out and --report must be
+    writable files, differ from each other and from every input file."""
+    outs = [("--out", d["out"])] + ([("--report", d["report"])] if d["report"] else [])
+    for flag, path in outs:
+        objio.check_output_file(path, flag)
+    if len(outs) == 2 and _same_file(d["out"], d["report"]):
+        raise InputError(f"--out and --report are the same file {os.fspath(d['out'])!r}: "
+                         "give them different names")
+    inputs = [(f"--{k}", d[k]) for k in DS.INPUT_KEYS
+              if isinstance(d[k], str) or hasattr(d[k], "__fspath__")]
+    if config:
+        inputs.append(("--config", config))
+    for flag, path in outs:
+        for src, ipath in inputs:
+            if _same_file(path, ipath):
+                raise InputError(f"{flag} {os.fspath(path)!r} is the {src} input: writing it would "
+                                 f"overwrite the input; give {flag} another name")
+
+
+def _stderr(msg):
+    print(msg, file=sys.stderr, flush=True)
+
+
 def cmd_design(args) -> int:
     design = {}
     if args.config:
@@ -143,26 +179,34 @@ def cmd_design(args) -> int:
     d = DS.normalize(design)
     if not d["out"]:
         raise InputError("no output file: give --out WEB.obj")
-    quiet = bool(d["quiet"])
-    log = None if quiet else (lambda msg: print(msg, file=sys.stderr, flush=True))
-    session, report = DS.run(d, log)
-    objio.write_web_obj(d["out"], session.P, session.kind)
+    _check_outputs(d, args.config)
+    # --quiet silences progress only: warnings (ignored options, growth
+    # stopped, flipped quads) still go to stderr
+    log = None if d["quiet"] else _stderr
+    session, report = DS.run(d, log, warn=_stderr)
     report = _jsonable(report)
-    if d["report"]:
-        tmp = d["report"] + ".tmp"
-        with open(tmp, "w", encoding="utf-8") as fh:
-            json.dump(report, fh, indent=1)
-        os.replace(tmp, d["report"])
+    text = json.dumps(report, indent=1) if d["report"] else None
+    objio.write_web_obj(d["out"], session.P, session.kind)
+    if text is not None:
+        objio.atomic_write(d["report"], text)
     if args.json:
         print(json.dumps(report))
     return 0
 
 
 def cmd_evaluate(args) -> int:
+    from .curves import check_web
+
     P, header = objio.read_web_obj(args.web, cols=args.cols, kind=args.kind)
     kind = args.kind or header.get("kind")
     if not kind:
         raise InputError(f"{args.web} has no gridshell-web header: give --kind GGG, AGG or AAG")
+    m, n = P.shape[:2]
+    if m < 3 or n < 3:
+        # E_c sums over interior vertices: without any it would read 0.0
+        raise InputError(f"{args.web} is a {m} x {n} web: it has no interior vertices, so nothing "
+                         "to evaluate (a web needs at least 3 rows and 3 columns; check --cols)")
+    check_web(P, name=f"web file {args.web!r}")  # range, zero-length edges, a line
     ev = evaluate(P, kind, args.diagonal)
     rep = _jsonable(ev.as_dict())
     if args.json:

@@ -5,6 +5,7 @@ interpreter. Checks the outputs and their format, --config and overrides,
 --quiet, evaluate on the reference files, and that every bad input the issue
 lists exits with code 2, one line on stderr, no traceback and no file.
 """
+import io
 import json
 import os
 import subprocess
@@ -210,12 +211,31 @@ def test_evaluate_ggg_reference():
     assert q.returncode == 0 and "E_c" in q.stdout and "main" in q.stdout
 
 
-def test_evaluate_agg_strip():
-    p = solver("evaluate", ref("AGG.obj"), "--cols", 36, "--kind", "AGG", "--json")
-    assert p.returncode == 0, p.stderr
-    j = last_json(p.stdout)
-    assert j["rows"] == 2 and j["cols"] == 36 and j["E_c"] == 0
-    assert j["E_fair_per_vertex"] == pytest.approx(1.7278e-5, rel=1e-3)
+@pytest.mark.parametrize("args", [
+    [ref("AGG.obj"), "--cols", 36, "--kind", "AGG"],     # the paper's 2-row strip
+    [ref("curve5.obj"), "--cols", 36, "--kind", "AAG"],  # a curve read as a 1-row web
+    [ref("GGG.obj"), "--cols", 2, "--kind", "GGG"],      # 756 rows of 2
+])
+def test_evaluate_refuses_webs_without_interior_vertices(args):
+    """E_c sums over interior vertices: without any it read 0.0, which looks
+    like a perfect web."""
+    p = solver("evaluate", *args, "--json")
+    assert_bad_input(p)
+    assert "interior" in p.stderr and p.stdout.strip() == ""
+
+
+def test_evaluate_refuses_degenerate_webs(tmp_path):
+    P, _ = objio.read_web_obj(ref("GGG.obj"), cols=36)
+    cases = {"huge": (P * 1e300, "coordinates up to"),
+             "dup": (np.where(np.arange(36)[None, :, None] == 5, P[:, 4:5], P), "zero-length row edge"),
+             "line": (np.broadcast_to(np.linspace(0, 1, 42 * 36).reshape(42, 36, 1), (42, 36, 3)),
+                      "one line")}
+    for name, (Q, words) in cases.items():
+        f = tmp_path / f"{name}.obj"
+        objio.write_web_obj(f, Q, "GGG")
+        p = solver("evaluate", f, "--json")
+        assert_bad_input(p)
+        assert words in p.stderr, (name, p.stderr)
 
 
 def test_evaluate_aag_mirrored(tmp_path):
@@ -398,3 +418,164 @@ def test_out_of_memory_is_one_line(tmp_path):
     lines = [l for l in p.stderr.splitlines() if l.strip()]
     assert len(lines) == 1 and "out of memory" in lines[0] and "--cols" in lines[0], p.stderr
     assert not out.exists()
+
+
+# --------------------------------------------------------------------------- outputs, warnings
+
+
+def quick(*more):
+    """A design that takes well under a second (3 rows, propagation only)."""
+    return ["design", "--kind", "GGG", "--curve", ref("curve5.obj"), "--rows", 3, "--iterations", 0,
+            *more]
+
+
+def test_bad_out_and_report_are_found_before_the_run(tmp_path):
+    """--report in a missing directory crashed after writing the web; a
+    directory as --report left a stray .tmp; a bad --out showed only at the end."""
+    out = tmp_path / "W.obj"
+    cases = [(["--out", out, "--report", tmp_path / "no" / "r.json"], "does not exist"),
+             (["--out", out, "--report", tmp_path], "is a directory"),
+             (["--out", tmp_path / "no" / "W.obj"], "does not exist"),
+             (["--out", tmp_path], "is a directory"),
+             (["--out", out, "--report", out], "same file")]
+    for args, words in cases:
+        p = solver(*quick(*args))
+        assert_bad_input(p, out)
+        assert words in p.stderr, (args, p.stderr)
+    assert list(tmp_path.iterdir()) == []  # no web, no stray temporary file
+
+
+def test_outputs_must_not_overwrite_inputs(tmp_path):
+    C = objio.read_curve_obj(ref("curve5.obj"))
+    curve = tmp_path / "c.obj"
+    write_curve(curve, C)
+    before = curve.read_bytes()
+    cfg = tmp_path / "d.json"
+    cfg.write_text(json.dumps({"kind": "GGG", "curve": str(curve), "rows": 3, "iterations": 0}))
+    for args, flag, src in [(["--curve", curve, "--out", curve], "--out", "--curve"),
+                            (["--curve", curve, "--out", tmp_path / "W.obj", "--report", curve],
+                             "--report", "--curve"),
+                            (["--config", cfg, "--out", tmp_path / "W.obj", "--report", cfg],
+                             "--report", "--config"),
+                            (["--config", cfg, "--out", tmp_path / "." / "d.json"], "--out", "--config")]:
+        p = solver("design", "--kind", "GGG", "--rows", 3, "--iterations", 0, *args)
+        assert_bad_input(p, tmp_path / "W.obj")
+        assert f"{flag} " in p.stderr and f"the {src} input" in p.stderr, p.stderr
+    assert curve.read_bytes() == before and json.loads(cfg.read_text())["rows"] == 3
+    W = tmp_path / "W.obj"
+    objio.write_web_obj(W, objio.read_web_obj(ref("GGG.obj"), cols=36)[0][:4], "GGG")
+    p = solver("design", "--web", W, "--rows", 4, "--iterations", 0, "--out", W)
+    assert_bad_input(p)
+    assert "--web input" in p.stderr
+
+
+def test_report_has_the_usual_file_mode(tmp_path):
+    import stat
+    out, rep = tmp_path / "W.obj", tmp_path / "R.json"
+    p = subprocess.run([sys.executable, "-m", "solver", *map(str, quick("--out", out, "--report", rep,
+                                                                        "--quiet"))],
+                       cwd=ROOT, capture_output=True, text=True, timeout=120,
+                       preexec_fn=lambda: os.umask(0o022))
+    assert p.returncode == 0, p.stderr
+    assert stat.S_IMODE(out.stat().st_mode) == 0o644 and stat.S_IMODE(rep.stat().st_mode) == 0o644
+    assert json.loads(rep.read_text())["rows"] == 3
+
+
+@pytest.mark.parametrize("cfg,key", [({"curve": ["x"]}, "curve"), ({"web": 5, "curve": None}, "web"),
+                                      ({"out": 3}, "out"), ({"iterations": None}, "iterations"),
+                                      ({"flip-side": "false"}, "flip-side"), ({"rows": 4.7}, "rows"),
+                                      ({"rows": True}, "rows")])
+def test_config_values_of_the_wrong_type_are_bad_input(tmp_path, cfg, key):
+    d = {"kind": "GGG", "curve": ref("curve5.obj"), "rows": 3, **cfg}
+    f = tmp_path / "d.json"
+    f.write_text(json.dumps({k: v for k, v in d.items() if not (k == "curve" and v is None)}))
+    out = tmp_path / "W.obj"
+    p = solver("design", "--config", f, *(["--out", out] if key != "out" else []))  # flags win
+    assert_bad_input(p, out)
+    assert p.stderr.startswith(f"error: {key} must"), p.stderr
+
+
+def test_no_flip_side_switches_off_the_config_files_flip_side(tmp_path):
+    f = tmp_path / "d.json"
+    f.write_text(json.dumps({"kind": "GGG", "curve": ref("curve5.obj"), "rows": 3, "iterations": 0,
+                             "flip-side": True}))
+    runs = {}
+    for flag in ([], ["--no-flip-side"], ["--flip-side"]):
+        out = tmp_path / f"W{len(runs)}.obj"
+        p = solver("design", "--config", f, *flag, "--out", out, "--json", "--quiet")
+        assert p.returncode == 0, p.stderr
+        runs[" ".join(flag)] = (last_json(p.stdout)["design"]["flip-side"], objio.read_web_obj(out)[0])
+    assert runs[""][0] is True and runs["--flip-side"][0] is True and runs["--no-flip-side"][0] is False
+    assert np.array_equal(runs[""][1], runs["--flip-side"][1])
+    assert not np.allclose(runs[""][1][1], runs["--no-flip-side"][1][1])
+
+
+def test_warnings_print_with_quiet(tmp_path):
+    """--quiet silences progress only: an ignored option is still named."""
+    out = tmp_path / "W.obj"
+    p = solver(*quick("--guide-angle", 10, "--lambda-guide", 0.3, "--diagonal", "mirrored", "--sweeps", 4,
+                      "--out", out, "--quiet"))
+    assert p.returncode == 0, p.stderr
+    lines = p.stderr.splitlines()
+    assert [l.split()[1] for l in lines] == ["--guide-angle", "--lambda-guide", "--diagonal", "--sweeps"]
+    assert all(l.startswith("warning: ") for l in lines) and out.is_file()
+
+
+def test_optimize_every_zero_is_bad_input(tmp_path):
+    out = tmp_path / "W.obj"
+    p = solver(*quick("--optimize-every", 0, "--out", out))
+    assert_bad_input(p, out)
+    assert "optimize-every must be at least 1" in p.stderr
+
+
+def test_design_takes_the_kind_from_the_web_header(tmp_path):
+    """The issue: "--kind may come from the header (a mismatch is an error)"."""
+    P, _ = objio.read_web_obj(ref("AAG.obj"), cols=36)
+    W = tmp_path / "aag.obj"
+    objio.write_web_obj(W, P[:5], "AAG")
+    out = tmp_path / "W.obj"
+    p = solver("design", "--web", W, "--rows", 6, "--iterations", 0, "--out", out, "--json", "--quiet")
+    assert p.returncode == 0, p.stderr
+    assert last_json(p.stdout)["kind"] == "AAG" and objio.read_web_obj(out)[1]["kind"] == "AAG"
+    p = solver("design", "--web", W, "--kind", "GGG", "--rows", 6, "--out", tmp_path / "X.obj")
+    assert_bad_input(p, tmp_path / "X.obj")
+
+
+def test_strip_input_says_which_diagonal_it_assumed(tmp_path):
+    out = tmp_path / "W.obj"
+    p = solver("design", "--kind", "AGG", "--strip", ref("AGG.obj"), "--cols", 36, "--rows", 2,
+               "--iterations", 0, "--out", out, "--quiet")
+    assert p.returncode == 0, p.stderr
+    lines = p.stderr.splitlines()
+    assert len(lines) == 1 and "main diagonal" in lines[0] and "--diagonal mirrored" in lines[0]
+
+
+def test_degenerate_web_input_is_bad_input(tmp_path):
+    P, _ = objio.read_web_obj(ref("AAG.obj"), cols=36)
+    Q = P.copy()
+    Q[11, 5] = Q[11, 4]
+    W = tmp_path / "dup.obj"
+    objio.write_web_obj(W, Q, "AAG")
+    out = tmp_path / "W.obj"
+    p = solver("design", "--web", W, "--rows", 42, "--out", out)
+    assert_bad_input(p, out)
+    assert "vertex 401 (row 11, column 5)" in p.stderr
+
+
+def test_growth_stopped_is_reported_with_quiet(tmp_path, monkeypatch):
+    """The "growth stopped" line is a warning too (in-process, with a session
+    whose growth stops at once)."""
+    from solver import cli
+    from solver import session as SS
+
+    def stop_at_once(self, rows, before=False):
+        self.stopped = "growth stopped: test"
+        yield ("stopped", self.stopped)
+
+    monkeypatch.setattr(SS.WebSession, "grow_steps", stop_at_once)
+    out = tmp_path / "W.obj"
+    import contextlib
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        assert cli.main([str(a) for a in quick("--out", out, "--quiet")]) == 0
+    assert err.getvalue().splitlines() == ["growth stopped: test"]
