@@ -1,7 +1,9 @@
 """Command line: ``python -m solver design ...`` and ``python -m solver evaluate ...``.
 
-Progress goes to stderr (none with ``--quiet``); ``--json`` prints one JSON
-object on one line as the last line of stdout. Bad input exits with code 2
+Progress goes to stderr (none with ``--quiet``); warnings and notes (ignored
+options, assumptions, growth stopped, flipped quads) go there even with
+``--quiet``; ``--json`` prints one JSON object on one line as the last line
+of stdout. Bad input exits with code 2
 and one line on stderr naming the problem, and writes no output file.
 """
 from __future__ import annotations

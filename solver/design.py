@@ -80,7 +80,7 @@ def _null(key):
 def _input_value(key, v):
     """An input: a file path (str or path-like), or for Python callers an
     array ((k, 3) for curves, (m, n, 3) for strips and webs)."""
-    if v is None or isinstance(v, str) or hasattr(v, "__fspath__"):
+    if v is None or isinstance(v, (str, bytes)) or hasattr(v, "__fspath__"):
         return v
     web = key in ("strip", "web")
     if isinstance(v, (np.ndarray, list, tuple)):
@@ -182,7 +182,7 @@ def normalize(design: dict) -> dict:
         out[key] = v
     sources = [k for k in ("curve", "strip", "web") if out[k] is not None]
     if out["kind"] is None and len(sources) == 1 and sources[0] != "curve" \
-            and (isinstance(out[sources[0]], str) or hasattr(out[sources[0]], "__fspath__")):
+            and (isinstance(out[sources[0]], (str, bytes)) or hasattr(out[sources[0]], "__fspath__")):
         # the issue: "--kind may come from the header (a mismatch is an error)",
         # as evaluate and fabricate do; the mismatch is read_web_obj's check
         header = objio.read_web_header(out[sources[0]])
