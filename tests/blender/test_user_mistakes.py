@@ -117,6 +117,7 @@ def test_warnings_with_semicolons_are_replaced_whole():
     ('{"kind": "GGG", "cols": 20.7}', "cols"),
     ('{"kind": "GGG", "tolerance": -1}', "tolerance"),
     ('{"kind": "GGG", "tilt-start": 95}', "tilt-start"),
+    ('{"kind": "GGG", "flip-side": "false"}', "flip-side"),
 ])
 def test_load_design_refuses_what_the_command_line_refuses(tmp_path, content, word):
     gs = configure(kind="AAG", rows=9, cols=20)
