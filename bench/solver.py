@@ -15,7 +15,7 @@ Prints one JSON object (``--json``) or a table:
   ``E_fair_per_vertex``, ``rows`` (the rows the design reached: growth stops
   early when the web's inner part intersects itself) and ``stopped``;
 * ``polish``: the polish of the paper's finished AAG web through the design
-  path (``--web AAG.obj --rows 42``, default weights, tolerance 1e-5): wall
+  path (``--kind AAG --web AAG.obj --cols 36 --rows 42``, default weights, tolerance 1e-5): wall
   time, iterations and E_c reached;
 * ``peak_rss_mb``: peak resident memory of this process.
 
@@ -77,7 +77,7 @@ def lm_iteration_ms(P, kind, iterations=5, parts=None):
 
 
 def polish_aag():
-    """Polish of the paper's AAG web as `design --web AAG.obj --rows 42` does."""
+    """Polish of the paper's AAG web as `design --kind AAG --web AAG.obj --cols 36 --rows 42` does."""
     t = time.perf_counter()
     _, rep = DS.run({"kind": "AAG", "web": os.path.join(DATA, "AAG.obj"), "cols": 36, "rows": 42})
     return {"seconds": time.perf_counter() - t, "iterations": rep["iterations"], "E_c": rep["E_c"]}

@@ -155,12 +155,16 @@ def _check_outputs(d, config):
     if len(outs) == 2 and _same_file(d["out"], d["report"]):
         raise InputError(f"--out and --report are the same file {os.fspath(d['out'])!r}: "
                          "give them different names")
+    # --out may replace the --web/--strip it continues (read first, written
+    # atomically: growing a web in place); nothing may replace anything else
     inputs = [(f"--{k}", d[k]) for k in DS.INPUT_KEYS
               if isinstance(d[k], str) or hasattr(d[k], "__fspath__")]
     if config:
         inputs.append(("--config", config))
     for flag, path in outs:
         for src, ipath in inputs:
+            if flag == "--out" and src in ("--web", "--strip"):
+                continue
             if _same_file(path, ipath):
                 raise InputError(f"{flag} {os.fspath(path)!r} is the {src} input: writing it would "
                                  f"overwrite the input; give {flag} another name")
@@ -204,10 +208,13 @@ def cmd_evaluate(args) -> int:
     if not kind:
         raise InputError(f"{args.web} has no gridshell-web header: give --kind GGG, AGG or AAG")
     m, n = P.shape[:2]
-    if m < 3 or n < 3:
-        # E_c sums over interior vertices: without any it would read 0.0
-        raise InputError(f"{args.web} is a {m} x {n} web: it has no interior vertices, so nothing "
-                         "to evaluate (a web needs at least 3 rows and 3 columns; check --cols)")
+    if m < 2 or n < 4:
+        raise InputError(f"{args.web} is a {m} x {n} web: a web or strip has at least 2 rows of "
+                         "4 vertices (check --cols)")
+    if m == 2:
+        # E_c sums over interior vertices: a strip has none, its 0 says nothing
+        _stderr(f"note: {args.web} is a 2-row strip: it has no interior vertices, so E_c and the "
+                "angle errors are 0 by construction (fairness and bbd are measured)")
     check_web(P, name=f"web file {args.web!r}")  # range, zero-length edges, a line
     ev = evaluate(P, kind, args.diagonal)
     rep = _jsonable(ev.as_dict())

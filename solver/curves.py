@@ -236,7 +236,7 @@ def check_magnitude(X, name="curve"):
                          "computes with: rescale it (change the modelling unit)")
 
 
-def check_curve(X, name="curve", min_points=4, cyclic=False, straight_tol=1e-6):
+def check_curve(X, name="curve", min_points=4, cyclic=False, straight_tol=1e-6, turn_back=True):
     """Validate a designer curve (k, 3); return it as a float64 array.
 
     InputError (one line, naming the point) for: a wrong shape; NaN or inf;
@@ -246,7 +246,9 @@ def check_curve(X, name="curve", min_points=4, cyclic=False, straight_tol=1e-6):
     on itself (turning angle above MAX_TURN_DEG at a point); a closed curve
     (first point equals the last within 1e-9 of its size, or
     ``cyclic=True``); a straight curve (every point within ``straight_tol`` ×
-    size of one line).
+    size of one line). ``turn_back=False`` skips the turn-back test: for a
+    dense curve that is resampled before use, where one jittered point may
+    step back without the resampled curve doing so (the caller checks that).
     """
     X = _as_curve(X, name)
     bad = ~np.isfinite(X).all(axis=1)
@@ -266,7 +268,7 @@ def check_curve(X, name="curve", min_points=4, cyclic=False, straight_tol=1e-6):
         raise InputError(f"{name} repeats a point: points {j} and {j + 1} coincide; remove one of them")
     u = np.diff(X, axis=0) / e[:, None]
     back = np.sum(u[:-1] * u[1:], axis=1) < np.cos(np.radians(MAX_TURN_DEG))
-    if back.any():
+    if turn_back and back.any():
         j = int(np.argmax(back)) + 1
         turn = float(np.degrees(np.arccos(np.clip(np.dot(u[j - 1], u[j]), -1.0, 1.0))))
         raise InputError(

@@ -116,7 +116,7 @@ def _number(key, v):
     if ok or isinstance(v, str):
         try:
             x = float(v)
-        except ValueError:
+        except (ValueError, OverflowError):  # a 400-digit JSON integer overflows
             x = None
         if x is not None:
             if not np.isfinite(x):
@@ -290,7 +290,8 @@ def _load_curve(src):
 
 def _read_curve(path, cols, name):
     X = _load_curve(path)
-    CV.check_curve(X, name=name)
+    # the turn-back test applies to the curve the web is built on: after resampling
+    CV.check_curve(X, name=name, turn_back=not cols)
     if cols:
         X = CV.resample(X, cols)
         CV.check_curve(X, name=name)
@@ -324,8 +325,8 @@ def build_session(d: dict, log=None, warn=None):
                 V0 = V0[::-1].copy()
                 V1 = None if V1 is None else V1[::-1].copy()
                 info["reversed"] = True
-                if log:
-                    log("reversed V_0 so the guide leans with the boundary column it steers")
+                if warn:  # the output's columns run the other way: not just progress
+                    warn("note: reversed V_0 so the guide leans with the boundary column it steers")
         if kind == "AAG":
             CV.check_no_inflection(V0, name="V_0")
         if V1 is not None:
@@ -337,6 +338,7 @@ def build_session(d: dict, log=None, warn=None):
         default_appro = "curve"
     else:
         path = d["strip"] if d["strip"] is not None else d["web"]
+        header = {}
         if isinstance(path, np.ndarray):
             P = np.array(path, float)
             if P.ndim != 3 or P.shape[2] != 3:
@@ -354,8 +356,9 @@ def build_session(d: dict, log=None, warn=None):
         diag = d["diagonal"]
         if diag == "auto":
             diag = "main"
-            if P.shape[0] == 2 and warn:
-                # a strip has no interior vertex to test the diagonals on
+            if P.shape[0] == 2 and warn and header.get("rows") is None:
+                # a strip has no interior vertex to test the diagonals on (a
+                # file with our header is in the main orientation: no note)
                 warn("note: --diagonal auto takes the main diagonal (r, c) -> (r+1, c+1) for a "
                      "2-row strip; --diagonal mirrored gives the other orientation")
             if P.shape[0] >= 3:
@@ -425,13 +428,15 @@ def run(design: dict, log=None, warn=None):
     t0 = time.perf_counter()
     warn = warn or log
     d = normalize(design)
-    if warn:
-        for line in ignored_options(d):
-            warn(line)
-    s, info = build_session(d, log, warn)
+    # warnings about the input wait until it is accepted: bad input gets one line
+    held = []
+    s, info = build_session(d, log, held.append if warn else None)
     m0 = s.shape[0]
     if d["rows"] < m0:
         raise InputError(f"--rows {d['rows']} is fewer than the {m0} rows the input already has")
+    if warn:
+        for line in ignored_options(d) + held:
+            warn(line)
     grow = d["rows"] - m0
     last = time.perf_counter()
     for what, val in s.grow_steps(grow):

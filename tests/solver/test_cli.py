@@ -212,16 +212,26 @@ def test_evaluate_ggg_reference():
 
 
 @pytest.mark.parametrize("args", [
-    [ref("AGG.obj"), "--cols", 36, "--kind", "AGG"],     # the paper's 2-row strip
     [ref("curve5.obj"), "--cols", 36, "--kind", "AAG"],  # a curve read as a 1-row web
     [ref("GGG.obj"), "--cols", 2, "--kind", "GGG"],      # 756 rows of 2
 ])
-def test_evaluate_refuses_webs_without_interior_vertices(args):
-    """E_c sums over interior vertices: without any it read 0.0, which looks
-    like a perfect web."""
+def test_evaluate_refuses_what_is_not_a_web(args):
+    """A 1-row 'web' or rows of 2 vertices: E_c read 0.0, which looks like a
+    perfect web."""
     p = solver("evaluate", *args, "--json")
     assert_bad_input(p)
-    assert "interior" in p.stderr and p.stdout.strip() == ""
+    assert "at least 2 rows of 4 vertices" in p.stderr and p.stdout.strip() == ""
+
+
+def test_evaluate_of_a_strip_says_its_e_c_is_zero_by_construction():
+    """The paper's 2-row AGG strip: fairness and bbd are worth reporting (a
+    design with --rows 2 writes such strips); E_c has no interior vertex."""
+    p = solver("evaluate", ref("AGG.obj"), "--cols", 36, "--kind", "AGG", "--diagonal", "mirrored",
+               "--json")
+    assert p.returncode == 0, p.stderr
+    j = last_json(p.stdout)
+    assert j["E_c"] == 0.0 and j["E_fair_per_vertex"] > 0 and j["bbd"] > 0
+    assert "no interior vertices" in p.stderr and "by construction" in p.stderr
 
 
 def test_evaluate_refuses_degenerate_webs(tmp_path):
@@ -462,11 +472,14 @@ def test_outputs_must_not_overwrite_inputs(tmp_path):
         assert_bad_input(p, tmp_path / "W.obj")
         assert f"{flag} " in p.stderr and f"the {src} input" in p.stderr, p.stderr
     assert curve.read_bytes() == before and json.loads(cfg.read_text())["rows"] == 3
+    # --out may replace the web it continues (growing in place), not its report
     W = tmp_path / "W.obj"
     objio.write_web_obj(W, objio.read_web_obj(ref("GGG.obj"), cols=36)[0][:4], "GGG")
-    p = solver("design", "--web", W, "--rows", 4, "--iterations", 0, "--out", W)
+    p = solver("design", "--web", W, "--rows", 4, "--iterations", 0, "--out", W, "--report", W)
     assert_bad_input(p)
-    assert "--web input" in p.stderr
+    p = solver("design", "--web", W, "--rows", 5, "--iterations", 0, "--out", W)
+    assert p.returncode == 0, p.stderr
+    assert objio.read_web_obj(W)[0].shape == (5, 36, 3)
 
 
 def test_report_has_the_usual_file_mode(tmp_path):
@@ -579,3 +592,42 @@ def test_growth_stopped_is_reported_with_quiet(tmp_path, monkeypatch):
     with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
         assert cli.main([str(a) for a in quick("--out", out, "--quiet")]) == 0
     assert err.getvalue().splitlines() == ["growth stopped: test"]
+
+
+def test_bad_input_after_an_ignored_option_is_still_one_line(tmp_path):
+    """Warnings about the design wait until its input is accepted: --flip-side
+    means nothing for --web, but the error (no row length) is the one line."""
+    out = tmp_path / "W.obj"
+    p = solver("design", "--kind", "GGG", "--web", ref("GGG.obj"), "--flip-side", "--rows", 42,
+               "--out", out)
+    assert_bad_input(p, out)
+    assert "row length" in p.stderr
+    # accepted, the warning is printed (with --quiet too)
+    p = solver("design", "--kind", "GGG", "--web", ref("GGG.obj"), "--cols", 36, "--flip-side",
+               "--rows", 42, "--iterations", 0, "--out", out, "--quiet")
+    assert p.returncode == 0, p.stderr
+    assert "--flip-side" in p.stderr
+
+
+def test_strip_notes_only_where_they_say_something(tmp_path):
+    """The assumed-diagonal note is for strips without our header (ours are
+    always on the main diagonal); reversing V_0 for the guide reorders the
+    output's columns, so it is said even with --quiet."""
+    strip = tmp_path / "S.obj"
+    p = solver(*quick("--rows", 2, "--out", strip))
+    assert p.returncode == 0, p.stderr
+    p = solver("design", "--kind", "GGG", "--strip", strip, "--rows", 2, "--iterations", 0,
+               "--out", tmp_path / "W.obj")
+    assert p.returncode == 0 and "diagonal" not in p.stderr, p.stderr
+    p = solver("design", "--kind", "AGG", "--curve", ref("curve5.obj"), "--guide",
+               ref("guideCurve.obj"), "--rows", 2, "--iterations", 0, "--out", tmp_path / "A.obj",
+               "--quiet")
+    assert p.returncode == 0 and "reversed V_0" in p.stderr, p.stderr
+
+
+def test_an_overflowing_number_in_a_design_file_is_bad_input(tmp_path):
+    cfg = tmp_path / "d.json"
+    cfg.write_text('{"kind": "GGG", "rows": 4, "tolerance": 1' + "0" * 400 + "}")
+    p = solver("design", "--config", cfg, "--curve", ref("curve5.obj"), "--out", tmp_path / "W.obj")
+    assert_bad_input(p, tmp_path / "W.obj")
+    assert "tolerance" in p.stderr

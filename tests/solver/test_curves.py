@@ -366,3 +366,19 @@ def test_check_web_refuses_zero_length_edges_and_lines():
         curves.check_web(P * 1e300)
     for name in ("GGG.obj", "AAG.obj", "AGG.obj"):
         curves.check_web(objio.read_web_obj(ref(name), cols=36)[0])
+
+
+def test_a_jittered_point_of_a_dense_curve_is_no_turn_back_once_resampled():
+    """The turn-back test applies to the curve the web is built on. A dense
+    digitized curve with one point stepped back (noise) resamples to a clean
+    curve with --cols, so it builds; used as given (no --cols) it is refused."""
+    from solver import design as DS
+
+    s = np.linspace(0, np.pi / 2, 400)
+    A = np.stack([3 * np.cos(s), 3 * np.sin(s), 0.5 * s], 1)
+    A[200] = A[199] - 0.1 * (A[200] - A[199])
+    X = DS._read_curve(A, 36, "V_0")
+    assert X.shape == (36, 3)
+    curves.check_curve(X, "V_0")
+    with pytest.raises(InputError, match="turns back on itself at point 199"):
+        DS._read_curve(A, None, "V_0")
