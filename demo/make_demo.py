@@ -143,7 +143,7 @@ def main(argv=None):
         secs = time.perf_counter() - t
         # the showcase must show clean webs: a fold or a guide that fights
         # the web (as the first guide of this file did) fails the demo
-        bad = [w for w in web.gridshell.warning.split("; ") if w.startswith(WARNINGS)]
+        bad = [w for w in web.gridshell.warning.split("\n") if w.startswith(WARNINGS)]
         if bad:
             raise SystemExit(f"demo: the {kind} web has warnings: {'; '.join(bad)}")
         web.data.materials.append(material(f"{kind} web", (0.85, 0.85, 0.85, 1)))

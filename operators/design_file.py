@@ -12,6 +12,7 @@ from bl_operators.presets import AddPresetBase
 from bpy_extras.io_utils import ExportHelper, ImportHelper
 
 from ..solver import design as DS
+from ..solver import objio
 from ..solver.errors import InputError
 from .build_web import design_from_settings
 from .runner import error_line
@@ -26,11 +27,7 @@ SETTING_OF_KEY = {"kind": "kind", "cols": "cols", "rows": "rows", "iterations": 
 
 def save_design(gs, path) -> dict:
     d = design_from_settings(gs)
-    tmp = path + ".tmp"
-    with open(tmp, "w", encoding="utf-8") as fh:
-        json.dump(d, fh, indent=1, sort_keys=True)
-        fh.write("\n")
-    os.replace(tmp, path)
+    objio.atomic_write(path, json.dumps(d, indent=1, sort_keys=True) + "\n")
     return d
 
 
@@ -121,8 +118,8 @@ class GRIDSHELL_OT_save_design(bpy.types.Operator, ExportHelper):
     def execute(self, context):
         try:
             save_design(context.scene.gridshell, self.filepath)
-        except OSError as exc:
-            self.report({"ERROR"}, f"cannot write {self.filepath}: {exc.strerror or exc}")
+        except InputError as exc:  # atomic_write: one line naming the file
+            self.report({"ERROR"}, str(exc))
             return {"CANCELLED"}
         self.report({"INFO"}, f"saved the design to {self.filepath}")
         return {"FINISHED"}

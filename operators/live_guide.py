@@ -77,7 +77,7 @@ def fresh_guide(obj, session, depsgraph, angle: float = 0.0, rotation: float = 0
         raise InputError(f"web '{obj.name}' was built without a guide curve")
     name = guide_name(obj)
     gob = bpy.data.objects.get(name) if name else None
-    if gob is not None and depsgraph.scene.objects.get(gob.name) != gob:
+    if gob is not None and not readers.is_in_scene(gob, depsgraph.scene):
         gob = None  # Delete unlinks it from the scene; a pointer may keep it in bpy.data
     if gob is None:
         raise GuideMissing(f"the guide curve {repr(name) if name else ''} of web '{obj.name}' "
@@ -100,7 +100,7 @@ def guide_key(obj, scene):
     name = guide_name(obj)
     gob = bpy.data.objects.get(name) if name else None
     gs = scene.gridshell
-    if gob is None:
+    if gob is None or not readers.is_in_scene(gob, scene):  # deleted (Delete key: unlinked)
         return ("missing", name)
     if gob.type != "CURVE":
         return ("not a curve", name)

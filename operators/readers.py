@@ -21,19 +21,27 @@ def to_world(co: np.ndarray, M: np.ndarray) -> np.ndarray:
     return co @ M[:3, :3].T + M[:3, 3]
 
 
+def is_in_scene(obj, scene) -> bool:
+    """Whether ``obj`` is linked into ``scene`` (by the scenes using it, not
+    by name: a library object may share the name)."""
+    return any(s == scene for s in obj.users_scene)
+
+
 def in_scene(obj, scene, role: str = "curve") -> None:
     """InputError unless ``obj`` is in ``scene``. The Delete key unlinks an
     object from the scene, but a pointer property (the panel's Curve or
     Guide field) keeps it alive in ``bpy.data``: it then evaluates to
     nothing, and the message must say deleted, not empty."""
-    if scene is not None and scene.objects.get(obj.name) != obj:
+    if scene is not None and not is_in_scene(obj, scene):
         raise InputError(f"the {role} '{obj.name}' is not in the scene (deleted?): pick another "
                          "curve, or link it back into the scene")
 
 
 def check_scale(obj, M: np.ndarray) -> None:
     """InputError when the object's transform flattens it (a scale of 0 on
-    some axis): its points would all land on a plane, line or point."""
+    some axis). For a web's export and fabrication: a flattened web is no
+    web. Curves may be flattened (a planar curve is fine); if they collapse
+    to a line or a point, the solver's checks say so."""
     A = M[:3, :3]
     if not np.isfinite(A).all() or abs(np.linalg.det(A)) <= 1e-12 * max(np.abs(A).max(), 1e-300) ** 3:
         raise InputError(f"'{obj.name}' has a scale of 0 on some axis: set its scale (N panel, "
@@ -128,9 +136,7 @@ def read_curve(obj, depsgraph, role: str = "curve", min_points: int = 3):
     if len(pts) < min_points:
         raise InputError(f"curve '{obj.name}' has only {len(pts)} point{'s' if len(pts) != 1 else ''}: "
                          f"the {role} needs a bent curve of at least {min_points} points")
-    M = world_matrix(obj)
-    check_scale(obj, M)
-    X = to_world(pts, M)
+    X = to_world(pts, world_matrix(obj))
     if not np.all(np.isfinite(X)):
         raise InputError(f"curve '{obj.name}' has NaN or infinite coordinates")
     return X, notes
@@ -170,6 +176,4 @@ def read_grid(obj):
     m, n = grid_shape(obj)
     co = np.empty(m * n * 3, dtype=np.float64)
     obj.data.vertices.foreach_get("co", co)
-    M = world_matrix(obj)
-    check_scale(obj, M)
-    return to_world(co.reshape(-1, 3), M).reshape(m, n, 3)
+    return to_world(co.reshape(-1, 3), world_matrix(obj)).reshape(m, n, 3)

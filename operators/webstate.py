@@ -39,7 +39,7 @@ STATE_KEY = "gridshell_state"
 FAMILIES = ("V", "U", "W")
 
 #: Design keys that name inputs (arrays in a run; object names on a web).
-INPUT_KEYS = ("curve", "curve2", "guide", "strip", "web")
+INPUT_KEYS = DS.INPUT_KEYS
 
 
 def is_web(obj) -> bool:
@@ -139,7 +139,7 @@ def shared_mesh_users(obj) -> list:
     me = obj.data
     if me is None or me.users <= 1:
         return []
-    return [o.name for o in bpy.data.objects if o.data is me and o is not obj]
+    return [o.name for o in bpy.data.objects if o.data == me and o != obj]
 
 
 def load_session(obj, *, reset: bool = False) -> S.WebSession:
@@ -222,9 +222,11 @@ def evaluate_and_show(obj, session=None, seconds=None) -> S.Evaluation:
 #: (others, e.g. the guide's, are kept).
 OWN_WARNINGS = ("self-intersection:", "growth stopped:", "single precision:")
 
-#: A web further from the world origin than this many times its size is
-#: checked for float32 rounding of its mesh (:func:`precision_warning`).
-FAR_FROM_ORIGIN = 10.0
+#: A web whose float32 rounding (its largest coordinate x 2^-24) exceeds
+#: this fraction of its mean edge is checked (:func:`precision_warning`):
+#: at 1e-5 a 0.3 m edge is checked from 50 m out, where rounding adds
+#: about 0.3 degrees; nearer it adds less than ROUNDING_DEG.
+ROUNDING_PER_EDGE = 1e-5
 #: Angle error (degrees) the rounding may add before the panel says so.
 ROUNDING_DEG = 0.1
 
@@ -236,11 +238,12 @@ def precision_warning(obj, P32, ev) -> str:
 
     A web's mesh is in world coordinates (float32): 1 km from the origin they
     are rounded to 6e-5, which turns the planes of nearly straight geodesics
-    by degrees on 0.1 m edges. Only webs far from the origin (relative to
-    their size) are checked, by evaluating the stored doubles too."""
+    by degrees on 0.1 m edges. Only webs far from the origin relative to
+    their edge length are checked, by evaluating the stored doubles too."""
     try:
         scale = float(np.abs(P32).max())
-        if not ev.bbd > 0 or scale < FAR_FROM_ORIGIN * ev.bbd:
+        edge = float(np.linalg.norm(np.diff(P32, axis=1), axis=2).mean())
+        if not edge > 0 or scale * 2.0 ** -24 < ROUNDING_PER_EDGE * edge:
             return ""
         st = obj.get(STATE_KEY)
         if st is None or "P" not in st or len(st["P"]) != P32.size:
@@ -253,8 +256,8 @@ def precision_warning(obj, P32, ev) -> str:
     a64 = max(ev64.angle_deg[f]["max"] for f in FAMILIES)
     if a32 - a64 < ROUNDING_DEG:
         return ""
-    return (f"single precision: the web lies {scale:.3g} from the world origin ({scale / ev.bbd:.0f}× "
-            f"its size), where Blender's float32 mesh coordinates raise its angle errors to "
+    return (f"single precision: the web lies {scale:.3g} from the world origin ({scale / edge:.0f}× "
+            f"its mean edge), where Blender's float32 mesh coordinates raise its angle errors to "
             f"{a32:.3g}° (the stored double-precision web, which Export Web OBJ and the "
             f"fabrication outputs use: {a64:.3g}°); model it near the world origin")
 

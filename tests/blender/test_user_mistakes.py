@@ -81,6 +81,15 @@ def test_build_web_names_a_deleted_curve():
     assert datablock_counts() == before
 
 
+def test_live_guide_notices_a_guide_deleted_with_the_delete_key():
+    web = build(curve=make_curve(), guide=make_curve("G", pts=GUIDE), kind="AGG")
+    LG = mod("live_guide")
+    key = LG.guide_key(web, bpy.context.scene)
+    unlink(bpy.data.objects["G"])
+    assert LG.guide_key(web, bpy.context.scene) != key
+    assert LG.guide_key(web, bpy.context.scene)[0] == "missing"
+
+
 def test_resolve_after_the_guide_was_deleted_keeps_the_stored_guide():
     web = build(curve=make_curve(), guide=make_curve("G", pts=GUIDE), kind="AGG")
     g = bpy.data.objects["G"]
@@ -149,12 +158,26 @@ def test_polish_is_greyed_out_on_webs_it_cannot_polish(kind):
     assert bpy.ops.gridshell.polish.poll()
 
 
-def test_a_curve_scaled_to_zero_is_named():
-    cu = make_curve("Flat", scale=(1.0, 0.0, 1.0))
+def test_a_curve_scaled_to_zero_is_named_and_a_flattened_one_builds():
+    """Scale 0 on every axis collapses the curve: the message says its points
+    coincide (it said 'rescale it'). Flattened on one axis (S Z 0) it is a
+    planar curve, which makes a good web."""
+    cu = make_curve("Point", scale=(0.0, 0.0, 0.0))
     configure(kind="GGG")
     bpy.context.scene.gridshell.curve = cu
     before = datablock_counts()
-    with pytest.raises(RuntimeError, match="'Flat' has a scale of 0"):
+    with pytest.raises(RuntimeError, match="coincide"):
         bpy.ops.gridshell.build_web()
     assert datablock_counts() == before
+    web = build(curve=make_curve("Flat", scale=(1.0, 0.0, 1.0)), kind="GGG")
+    assert web.gridshell.converged
+    assert np.abs(coords(web)[:14, 1]).max() < 1e-3  # V_0 (approximated) lies in y = 0
+
+
+def test_a_web_scaled_to_zero_is_not_exported(tmp_path):
+    web = build(curve=make_curve(), kind="GGG")
+    web.scale = (1.0, 1.0, 0.0)
+    with pytest.raises(RuntimeError, match="scale of 0"):
+        bpy.ops.gridshell.export_web(filepath=str(tmp_path / "w.obj"))
+    assert not (tmp_path / "w.obj").exists()
 
