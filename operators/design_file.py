@@ -39,8 +39,9 @@ def check_design(d: dict) -> None:
     probe = {k.replace("_", "-"): v for k, v in d.items()}
     for key in ("curve", "strip", "web", "curve2", "guide", "out", "report"):
         probe.pop(key, None)
-    probe.setdefault("kind", "GGG")
-    probe.setdefault("rows", 2)
+    for key, standin in (("kind", "GGG"), ("rows", 2)):  # absent or null: the panel keeps its own
+        if probe.get(key) is None:
+            probe[key] = standin
     probe["curve"] = "design-file-check.obj"  # never read: normalize only checks values
     DS.normalize(probe)
 

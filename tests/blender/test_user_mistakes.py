@@ -138,6 +138,15 @@ def test_load_design_refuses_what_the_command_line_refuses(tmp_path, content, wo
     assert {k: getattr(gs, k) for k in before} == before
 
 
+def test_load_design_takes_a_file_without_kind_or_rows(tmp_path):
+    """A design file need not set every setting: null or absent keeps the panel's."""
+    gs = configure(kind="AAG", rows=9, cols=20)
+    f = tmp_path / "part.json"
+    f.write_text('{"rows": null, "kind": null, "cols": 24}')
+    assert bpy.ops.gridshell.load_design(filepath=str(f)) == {"FINISHED"}
+    assert (gs.kind, gs.rows, gs.cols) == ("AAG", 9, 24)
+
+
 def test_save_design_writes_the_numbers_the_user_typed(tmp_path):
     configure(kind="GGG", lambda_fair=0.002, tolerance=1e-5, width_start=0.7)
     path = tmp_path / "d.json"
