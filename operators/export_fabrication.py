@@ -69,7 +69,7 @@ class GRIDSHELL_OT_export_fabrication(FC.FabricationOverrides, bpy.types.Operato
         pg = FC.settings(web)
         pg.directory = self.directory
         FC.store_summary(web, fab, f"exported to {out}")
-        self.report({"INFO"}, f"wrote {len(texts)} fabrication files of '{web.name}' to {out}: "
+        self.report({FC.report_level(fab)}, f"wrote {len(texts)} fabrication files of '{web.name}' to {out}: "
                               + FC.summary_line(fab))
         return {"FINISHED"}
 

@@ -70,6 +70,8 @@ class FabricationSettings(bpy.types.PropertyGroup):
     failure_ids: StringProperty(name="Failing Slats", description="Ids of the slats over the allowable stress")
     flipped_faces: IntProperty(name="Flipped Faces", default=0, min=0)
     intersecting_pairs: IntProperty(name="Self-Intersections", default=0, min=0)
+    slat_collisions: IntProperty(name="Slat Collisions", default=0, min=0,
+                                 description="Pairs of slats that collide away from the nodes they share")
 
 
 classes = (FabricationSettings,)

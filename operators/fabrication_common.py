@@ -156,6 +156,7 @@ def store_summary(web, fab, source: str) -> dict:
     pg.failure_ids = " ".join(rep["failures"])
     pg.flipped_faces = len(fab.checks.get("flipped_faces", []))
     pg.intersecting_pairs = len(fab.checks.get("self_intersections", []))
+    pg.slat_collisions = len(fab.checks.get("slat_collisions", []))
     return rep
 
 
@@ -177,7 +178,14 @@ def summary_line(fab) -> str:
     if bad:
         parts.append(f"{len(ch.get('flipped_faces', []))} flipped faces, "
                      f"{len(ch.get('self_intersections', []))} self-intersecting face pairs")
+    if ch.get("slat_collisions"):
+        parts.append(f"{len(ch['slat_collisions'])} pairs of slats collide away from their nodes")
     return "; ".join(parts)
+
+
+def report_level(fab) -> str:
+    """WARNING when the checks found the slats unbuildable, else INFO."""
+    return "WARNING" if fab.check_warnings() else "INFO"
 
 
 def offending_quads(checks) -> np.ndarray:

@@ -137,6 +137,6 @@ class GRIDSHELL_OT_show_flat_slats(FC.FabricationOverrides, bpy.types.Operator):
             coll.objects.link(obj)
             made.append(f"{len(sl)} {f}")
         FC.store_summary(web, fab, f"flat slats in '{coll.name}'")
-        self.report({"INFO"}, f"laid out the flat slats of '{web.name}' in '{coll.name}': "
+        self.report({FC.report_level(fab)}, f"laid out the flat slats of '{web.name}' in '{coll.name}': "
                               + FC.summary_line(fab))
         return {"FINISHED"}

@@ -58,6 +58,11 @@ def draw_summary(layout, pg) -> None:
                        "self-intersecting pairs", icon="ERROR")
     else:
         box.label(text="No flipped or self-intersecting faces", icon="CHECKMARK")
+    if pg.slat_collisions:
+        col = box.column()
+        col.alert = True
+        col.label(text=f"{pg.slat_collisions} pairs of slats collide away from their nodes",
+                  icon="ERROR")
     draw_message(box, pg.report_source, icon="FILE_FOLDER" if pg.report_source.startswith("exported")
                  else "OUTLINER_COLLECTION")
 

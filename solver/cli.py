@@ -117,10 +117,12 @@ def cmd_fabricate(args) -> int:
                     thickness=args.thickness, material=args.material, unit_scale=args.unit_scale,
                     shift=args.shift)
     outdir.write(args.out, cutfiles.all_files(fab, P))  # everything built before anything is written
+    for line in fab.check_warnings():  # the files are written, but say they are not buildable
+        _stderr(line)
     if args.json:
         rep = fab.report()
         print(json.dumps(_jsonable({k: rep[k] for k in ("counts", "total_length", "worst_deviation",
-                                                       "worst_stress", "failures")})))
+                                                       "worst_stress", "failures", "checks")})))
     return 0
 
 

@@ -356,6 +356,23 @@ class Fabrication:
     nodes: list
     checks: dict
 
+    def check_warnings(self) -> list:
+        """One line per kind of problem the checks found (flipped or crossing
+        web faces, slats colliding away from their nodes), for the command
+        line's stderr and Blender's report; [] for a clean web."""
+        c = self.checks
+        out = []
+        if c.get("flipped_faces") or c.get("self_intersections"):
+            out.append(f"warning: the web folds over or crosses itself ({len(c.get('flipped_faces', []))} "
+                       f"flipped faces, {len(c.get('self_intersections', []))} crossing face pairs): "
+                       "its slats cannot be built as cut; fix the web first (report.json 'checks')")
+        if c.get("slat_collisions"):
+            pairs = c["slat_collisions"]
+            shown = ", ".join(f"{a}/{b}" for a, b in pairs[:3]) + (" ..." if len(pairs) > 3 else "")
+            out.append(f"warning: {len(pairs)} pairs of slats collide away from the nodes they share "
+                       f"({shown}): report.json 'checks' lists them")
+        return out
+
     def report(self):
         """The report.json dictionary."""
         fam_count = {f: sum(1 for s in self.slats if s.family == f) for f in W.FAMILIES}

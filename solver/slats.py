@@ -28,8 +28,11 @@ those polylines to the inner vertices with r in 2..30, c in 3..20 and c - r in
 -5..5 (bounds inclusive; a family left out is not trimmed). The region is
 convex in (r, c), so every polyline meets it in one run of vertices; lines
 with fewer than 2 vertices in it are dropped. With a trim, ``r0`` and ``c0``
-default to the trim's lower V and U bounds, so the trimming rows and columns
-are themselves kept slats.
+default to the trim's lower V and U bounds, and the upper V and U bounds are
+kept too, so the trimming rows and columns are themselves slats: the shell's
+edges (the last spacing may then be shorter than k). Bounds on the web's
+boundary rows or columns (as Trim from Selection of the whole web writes)
+mean its first or last inner ones.
 
 Slat ids: ``"V12"`` (row 12), ``"U07"`` (column 7), ``"W-3"`` (diagonal
 c - r = -3), in web indices. Lengths are along the polyline (centre line).
@@ -166,10 +169,14 @@ def kept_lines(m, n, every=1, r0=None, c0=None, trim=None):
         raise InputError(f"a web of {m} x {n} has too few inner vertices for slats "
                          "(needs at least 4 rows and 4 columns)")
     t = parse_trim(trim)
+    # a bound on the boundary means the first (last) inner line: the
+    # boundary carries no slat, and counting from it dropped the edge slats
+    edge = {f: (max(t[f][0], 1), min(t[f][1], top)) for f, top in (("V", m - 2), ("U", n - 2))
+            if f in t}
     if r0 is None:
-        r0 = t["V"][0] if "V" in t else 1 + ((m - 3) % k) // 2
+        r0 = edge["V"][0] if "V" in edge else 1 + ((m - 3) % k) // 2
     if c0 is None:
-        c0 = t["U"][0] if "U" in t else 1 + ((n - 3) % k) // 2
+        c0 = edge["U"][0] if "U" in edge else 1 + ((n - 3) % k) // 2
     rows = np.arange(1, m - 1)
     cols = np.arange(1, n - 1)
     d = np.arange(1 - (m - 2), (n - 2) - 1 + 1)  # c - r over the inner web
@@ -187,9 +194,13 @@ def kept_lines(m, n, every=1, r0=None, c0=None, trim=None):
         count = np.where(inside, R[rr, np.clip(cc, 0, n - 1)], False).sum(axis=0)
     dk = d[(count >= 2)]
     rows, cols = rows[rows_ok], cols[cols_ok]
-    return {"V": rows[(rows - r0) % k == 0],
-            "U": cols[(cols - c0) % k == 0],
-            "W": dk[(dk - (c0 - r0)) % k == 0]}
+    keep_r = (rows - r0) % k == 0
+    keep_c = (cols - c0) % k == 0
+    if "V" in edge:  # the trim's far row is an edge slat too
+        keep_r |= rows == edge["V"][1]
+    if "U" in edge:
+        keep_c |= cols == edge["U"][1]
+    return {"V": rows[keep_r], "U": cols[keep_c], "W": dk[(dk - (c0 - r0)) % k == 0]}
 
 
 def polyline_nodes(m, n, family, index, trim=None):

@@ -354,6 +354,10 @@ def test_offending_faces_are_selected_and_reported(tmp_path):
     assert bpy.ops.gridshell.export_fabrication(directory=str(tmp_path / "out"), width=0.02) == {"FINISHED"}
     rep = json.loads((tmp_path / "out" / "report.json").read_text())
     assert rep["checks"]["flipped_faces"] == checks["flipped_faces"]
+    # slat collisions reach the panel too (they were only in report.json)
+    assert fab.slat_collisions == len(rep["checks"]["slat_collisions"])
+    if fab.slat_collisions:
+        assert "pairs of slats collide" in "\n".join(draw("GRIDSHELL_PT_fabrication").texts())
 
 
 def draw(name, context=None):

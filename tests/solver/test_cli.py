@@ -631,3 +631,21 @@ def test_an_overflowing_number_in_a_design_file_is_bad_input(tmp_path):
     p = solver("design", "--config", cfg, "--curve", ref("curve5.obj"), "--out", tmp_path / "W.obj")
     assert_bad_input(p, tmp_path / "W.obj")
     assert "tolerance" in p.stderr
+
+
+def test_fabricate_warns_about_a_folded_web_and_its_colliding_slats(tmp_path):
+    """The cut files of a folded web are written (report.json lists the
+    problems) but it exited 0 without a word; --json left 'checks' out."""
+    P, _ = objio.read_web_obj(ref("GGG.obj"), cols=36)
+    Q = P.copy()
+    Q[20, 18] = P[23, 18]  # pushed past row 22: flipped faces, crossing slats
+    f = tmp_path / "fold.obj"
+    objio.write_web_obj(f, Q, "GGG")
+    p = solver("fabricate", f, "--every", 1, "--width", 0.01, "--out", tmp_path / "cut", "--json")
+    assert p.returncode == 0, p.stderr
+    j = last_json(p.stdout)
+    assert j["checks"]["flipped_faces"] and j["checks"]["slat_collisions"]
+    assert "folds over or crosses itself" in p.stderr and "slats collide" in p.stderr
+    clean = solver("fabricate", ref("GGG.obj"), "--kind", "GGG", "--cols", 36, "--every", 3,
+                   "--width", 0.04, "--out", tmp_path / "ok")
+    assert clean.returncode == 0 and "warning" not in clean.stderr, clean.stderr

@@ -154,3 +154,29 @@ def test_bad_parameters(kw, match):
 def test_too_small_web():
     with pytest.raises(InputError, match="too few inner vertices"):
         SL.extract_slats(an.cylinder_ggg(3, 8), "GGG", width=0.02)
+
+
+def test_a_trim_on_the_boundary_keeps_the_untrimmed_slats():
+    """Trim from Selection of the whole web writes bounds on the boundary
+    rows and columns (V:0:41,U:0:35): the same slats as no trim (counting
+    from the boundary row dropped V01, V40, U01 and U34 at every=3)."""
+    from solver import slats as SL
+
+    plain = SL.kept_lines(42, 36, 3)
+    whole = SL.kept_lines(42, 36, 3, trim="V:0:41,U:0:35")
+    for f in "VU":
+        np.testing.assert_array_equal(whole[f], plain[f])
+    assert plain["V"][0] == 1 and plain["V"][-1] == 40 and plain["U"][-1] == 34
+
+
+def test_both_trim_bounds_are_edge_slats():
+    """The trimming rows and columns are slats, the far ones too (the V
+    slats ran past their last node to a column with no edge slat)."""
+    from solver import slats as SL
+
+    L = SL.kept_lines(42, 36, 3, trim="V:2:30,U:3:20")
+    np.testing.assert_array_equal(L["V"], [2, 5, 8, 11, 14, 17, 20, 23, 26, 29, 30])
+    np.testing.assert_array_equal(L["U"], [3, 6, 9, 12, 15, 18, 20])
+    # on the lattice: no extra line
+    L = SL.kept_lines(42, 36, 3, trim="V:2:29,U:3:18")
+    assert L["V"][-1] == 29 and L["V"][-2] == 26 and L["U"][-1] == 18
