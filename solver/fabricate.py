@@ -78,6 +78,11 @@ TYPE_NAMES = {"G": "tangential", "A": "upright"}
 CYCLIC = ("V", "W", "U")
 
 
+#: Slat lengths (metres) outside this range get a unit-scale warning.
+SHORTEST_SLAT_M = 1e-3
+LONGEST_SLAT_M = 1e3
+
+
 def _unit(v):
     L = np.linalg.norm(v, axis=-1, keepdims=True)
     return np.divide(v, L, out=np.zeros_like(v), where=L > 0)
@@ -371,6 +376,13 @@ class Fabrication:
             shown = ", ".join(f"{a}/{b}" for a, b in pairs[:3]) + (" ..." if len(pairs) > 3 else "")
             out.append(f"warning: {len(pairs)} pairs of slats collide away from the nodes they share "
                        f"({shown}): report.json 'checks' lists them")
+        if self.slats:
+            # a wrong unit scale makes cut sheets of dust or of kilometres
+            lo = min(s.length for s in self.slats) * self.unit_scale
+            hi = max(s.length for s in self.slats) * self.unit_scale
+            if lo < SHORTEST_SLAT_M or hi > LONGEST_SLAT_M:
+                out.append(f"warning: slats from {lo * 1e3:.3g} mm to {hi * 1e3:.3g} mm long at "
+                           f"{self.unit_scale:g} m per unit: check the unit scale")
         return out
 
     def report(self):

@@ -649,3 +649,10 @@ def test_fabricate_warns_about_a_folded_web_and_its_colliding_slats(tmp_path):
     clean = solver("fabricate", ref("GGG.obj"), "--kind", "GGG", "--cols", 36, "--every", 3,
                    "--width", 0.04, "--out", tmp_path / "ok")
     assert clean.returncode == 0 and "warning" not in clean.stderr, clean.stderr
+
+
+def test_fabricate_warns_about_an_implausible_unit_scale(tmp_path):
+    """--unit-scale 1e-6 on a metre web cut 2-micrometre slats without a word."""
+    p = solver("fabricate", ref("GGG.obj"), "--kind", "GGG", "--cols", 36, "--every", 3,
+               "--unit-scale", 1e-6, "--width", 0.04, "--out", tmp_path / "dust")
+    assert p.returncode == 0 and "check the unit scale" in p.stderr, p.stderr
