@@ -2,10 +2,13 @@
 #
 #   make demo      the three example webs, slats, reports and a render in demo/out/
 #   make test      set everything up, build the zip, run the solver and Blender suites
+#   make test-solver / make test-blender   one suite (after make test set things up)
+#   make venv      the solver's .venv (NumPy 1.24, SciPy 1.15.3, pytest)
 #   make extension dist/gridshell_webs-<version>-linux-x64.zip (what the tests install)
 #   make release   one zip per platform (linux-x64, windows-x64, macos-arm64, macos-x64)
 #   make wheels    fetch the bundled SciPy wheels (linux-x64 cp311 + cp313)
-#   make clean     remove built zips and caches (keeps venvs and wheels; see distclean)
+#   make clean     remove built zips and caches (keeps venvs and wheels)
+#   make distclean also remove the venvs and wheels
 #
 # Every setup step is idempotent: a stamp file records a finished environment, so
 # a second `make test` only runs the tests. Stamp names carry the pins, so
@@ -67,7 +70,7 @@ SYSDEPS := libx11-6 libxrender1 libxfixes3 libxi6 libxkbcommon0 libxext6 libsm6 
         test test-solver test-blender test-blender42 test-blender53 demo clean distclean
 
 help:
-	@sed -n '3,7s/^# \{0,1\}//p' Makefile
+	@sed -n '3,11s/^# \{0,1\}//p' Makefile
 
 # --- system libraries -------------------------------------------------------
 # Checked every time (dpkg-query is instant); apt-get update runs only when
@@ -170,6 +173,8 @@ release: venv-bpy42
 	  $(BPY42_PY) $(BLENDER_EXT) validate "$$dst"; \
 	  echo "release: $$dst ($$(du -h $$dst | cut -f1))"; \
 	done
+	@# the tracked manifest lists the linux-x64 wheels (what make extension packs)
+	$(PYTHON311) tools/fetch_wheels.py
 
 # --- tests ------------------------------------------------------------------
 # `test` prepares everything, then runs all suites even if one fails (make -k),

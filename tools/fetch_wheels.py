@@ -93,8 +93,20 @@ def download(py: str, platform: str) -> None:
         raise SystemExit(f"fetch_wheels: pip reported success but no {cp} {platform} wheel is in {WHEEL_DIR}")
 
 
-def manifest_wheels() -> list[str]:
-    """Manifest entries for every wheel in wheels/ (NumPy refused)."""
+def _for_platforms(name: str, platforms) -> bool:
+    """Whether wheel ``name`` is pure Python or built for one of ``platforms``."""
+    plat = wheel_tags(name)[3]
+    if plat == "any":
+        return True
+    return any(fnmatch.fnmatch(p, PLATFORMS[pl][1]) for pl in platforms for p in plat.split("."))
+
+
+def manifest_wheels(platforms=None) -> list[str]:
+    """Manifest entries for the wheels in wheels/ (NumPy refused) of
+    ``platforms`` (default: all present). The tracked manifest lists the
+    linux-x64 ones: after `make release` fetched every platform's wheels,
+    `make wheels` lists only those again, so a release leaves no change to
+    commit."""
     if not os.path.isdir(WHEEL_DIR):
         return []
     names = sorted(n for n in os.listdir(WHEEL_DIR) if n.endswith(".whl"))
@@ -104,6 +116,8 @@ def manifest_wheels() -> list[str]:
                 f"fetch_wheels: {os.path.join('wheels', n)} must not be bundled: Blender ships NumPy "
                 "and a bundled one would replace it. Delete it."
             )
+    if platforms is not None:
+        names = [n for n in names if _for_platforms(n, platforms)]
     return [f"./wheels/{n}" for n in names]
 
 
@@ -171,7 +185,7 @@ def main(argv: list[str] | None = None) -> int:
         subprocess.run(cmd, check=True)
 
     if not args.no_manifest:
-        entries = manifest_wheels()
+        entries = manifest_wheels(platforms)
         changed = rewrite_manifest(entries)
         print(f"fetch_wheels: manifest lists {len(entries)} wheel(s)" + (" (updated)" if changed else ""))
     return 0
