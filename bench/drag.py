@@ -1,4 +1,4 @@
-"""Drag benchmarks (issue 4): ``python bench/drag.py [--json] [--moves K] [--large]
+"""Drag benchmarks (issue 4): ``.venv/bin/python bench/drag.py [--json] [--moves K] [--large]
 [--fair-hessian {majorized,exact}]``.
 
 Prints one JSON object (``--json``) or a table:

@@ -1,4 +1,4 @@
-"""Growth step rules side by side (issue 2): ``python bench/growth_rules.py [--json]
+"""Growth step rules side by side (issue 2): ``.venv/bin/python bench/growth_rules.py [--json]
 [--rules gn,lmcap,lm] [--rows 42] [--kinds GGG,AAG,AGG]``.
 
 Grows the three 42-row designs of ``bench/solver.py`` from curve5 (AGG with

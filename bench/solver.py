@@ -1,4 +1,4 @@
-"""Solver benchmarks (issue 2): ``python bench/solver.py [--json] [--quick]``.
+"""Solver benchmarks (issue 2): ``.venv/bin/python bench/solver.py [--json] [--quick]``.
 
 Prints one JSON object (``--json``) or a table:
 

@@ -1,4 +1,4 @@
-"""Command line: ``python -m solver design ...`` and ``python -m solver evaluate ...``.
+"""Command line: ``python -m solver design ...``, ``evaluate ...`` and ``fabricate ...``.
 
 Progress goes to stderr (none with ``--quiet``); warnings and notes (ignored
 options, assumptions, growth stopped, flipped quads) go there even with
