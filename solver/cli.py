@@ -213,11 +213,11 @@ def cmd_evaluate(args) -> int:
     if m < 2 or n < 4:
         raise InputError(f"{args.web} is a {m} x {n} web: a web or strip has at least 2 rows of "
                          "4 vertices (check --cols)")
-    if m == 2:
+    check_web(P, name=f"web file {args.web!r}")  # range, zero-length edges, a line
+    if m == 2:  # after the checks: bad input gets its one line only
         # E_c sums over interior vertices: a strip has none, its 0 says nothing
         _stderr(f"note: {args.web} is a 2-row strip: it has no interior vertices, so E_c and the "
                 "angle errors are 0 by construction (fairness and bbd are measured)")
-    check_web(P, name=f"web file {args.web!r}")  # range, zero-length edges, a line
     ev = evaluate(P, kind, args.diagonal)
     rep = _jsonable(ev.as_dict())
     if args.json:
