@@ -47,10 +47,12 @@ def load_pins(obj) -> list:
 
 def store_pins(obj, pins) -> None:
     pins = sorted({int(v) for v in pins})
-    if pins:
-        obj[PINS_KEY] = np.asarray(pins, dtype=np.int32)
-    elif PINS_KEY in obj:
+    # delete first: assigning an array to an existing ID property array
+    # copies into it in place and keeps its old length (a second pin was lost)
+    if PINS_KEY in obj:
         del obj[PINS_KEY]
+    if pins:
+        obj[PINS_KEY] = pins
 
 
 def read_co32(me) -> np.ndarray:

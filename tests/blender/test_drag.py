@@ -190,6 +190,26 @@ def test_shift_click_pins_and_pinned_vertices_hold():
     assert "gridshell_pins" not in web
 
 
+def test_several_pins_are_all_kept_and_unpinning_leaves_none_behind():
+    """Each Shift-click adds its vertex (an ID property array assigned over an
+    existing one kept its old length: only the first pin was stored)."""
+    web = build(curve=make_curve(), kind="GGG")
+    pins = [3 * 14 + 9, 2 * 14 + 4, 4 * 14 + 11]
+    for k, p in enumerate(pins):
+        px, py = screen_xy(web, p)
+        assert drive(StandIn(), [], first=ev("LEFTMOUSE", "PRESS", px, py, shift=True)) == [{"FINISHED"}]
+        assert list(web["gridshell_pins"]) == sorted(pins[:k + 1])
+    px, py = screen_xy(web, pins[1])  # unpin the middle one
+    assert drive(StandIn(), [], first=ev("LEFTMOUSE", "PRESS", px, py, shift=True)) == [{"FINISHED"}]
+    assert list(web["gridshell_pins"]) == sorted([pins[0], pins[2]])
+    before = co32(web).reshape(-1, 3)[[pins[0], pins[2]]].copy()
+    x, y = screen_xy(web, V)
+    res = drive(StandIn(), [ev("MOUSEMOVE", x=x + 25, y=y + 25), ev("LEFTMOUSE", "RELEASE", x + 25, y + 25)],
+                first=ev("LEFTMOUSE", "PRESS", x, y))
+    assert res[-1] == {"FINISHED"}
+    assert np.array_equal(co32(web).reshape(-1, 3)[[pins[0], pins[2]]], before)
+
+
 def test_a_click_away_from_the_web_passes_through():
     web = build(curve=make_curve(), kind="GGG")
     before = co32(web).copy()
