@@ -13,10 +13,11 @@ Prints one JSON object (``--json``) or a table:
   the solver is built once at the press (not timed);
 * ``iso_speedup``: per-iteration time of the full GGG energy divided by that
   of the isometric energy (Eq. 24, :mod:`solver.iso`) on the same 42 x 36 web
-  with the same solver infrastructure (same drag, same back end, damped
-  Gauss-Newton steps; the isometric one reaches the exact step's model
-  decrease within 2 %), the two drags' moves interleaved so that both see
-  the same machine speed;
+  with the same solver infrastructure (same drag, same back end; damped
+  Gauss-Newton steps for the full energy, the isometric drag's LM steps,
+  which add one energy evaluation per step, for E_iso; its step reaches the
+  exact step's model decrease within 2 %), the two drags' moves interleaved
+  so that both see the same machine speed;
 * ``iso_speedup_by_size``: the same ratio on the 20 x 20 web too, where the
   factorizations are cheap, and with ``--large`` on a 100 x 100 cylinder web
   (nested-dissection back end, 5 moves);

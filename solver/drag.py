@@ -16,8 +16,10 @@ A drag is one press-move-release cycle on a web (:class:`Drag`):
   ``approximate=False`` switches the first strip's approximation off so that
   the first curve itself can be edited (paper Fig. 13 a-b);
 * ``isometric=True`` (GGG only) replaces E_c by E_iso (Eq. 24,
-  :mod:`solver.iso`); afterwards :func:`solver.iso.polish` returns the web to
-  an accurate GGG web;
+  :mod:`solver.iso`), and its 3 steps per move are LM steps that must lower
+  the energy (without geodesic acceleration): under a pull no isometry can
+  follow, the growth rule's steps let the diagonals drift by percents;
+  afterwards :func:`solver.iso.polish` returns the web to an accurate GGG web;
 * :meth:`Drag.cancel` restores the web (positions, auxiliaries, targets) bit
   for bit from the copy taken at press; :meth:`Drag.commit` keeps the result.
 
@@ -105,9 +107,21 @@ class _Pins:
         rule 'gn': step x 0.75, bounded, no acceptance test) without the
         per-iteration energy and history record, which a mouse move does not
         need; the energy is evaluated once at the end. Raises on breakdown
-        (non-finite or singular), keeping the state before the failed step."""
+        (non-finite or singular), keeping the state before the failed step.
+
+        With rule 'lm' (the isometric drag, see :class:`Drag`): k LM
+        iterations, each accepted only if it lowers the energy for the new
+        target; a move whose steps find no decrease keeps the web."""
         from ._blas import blas_threads
 
+        if self.rule == "lm":
+            with blas_threads():
+                self._E = self._energy(self.X, self.aux)  # the energy for the new target
+            self._keep_best(self._E)
+            for _ in range(k):
+                if not self.step()["accepted"]:
+                    break
+            return self._E
         with blas_threads():
             for _ in range(k):
                 self.nit += 1
@@ -296,7 +310,16 @@ class Drag:
         if self.isometric:
             cls = _iso_solver_class()
             kw = {} if iso_weight is None else {"w_iso": float(iso_weight)}
-            self.solver = cls(pb, P, pinned=self.pinned, rule="gn", backend=backend, **kw)
+            # LM, not the growth rule: E_iso's residuals are quadratic in the
+            # positions, and for a target the quads cannot reach isometrically
+            # (any pull along the surface) the fixed-damping GN steps, with no
+            # acceptance test, did not converge: the diagonals drifted 17 %
+            # over a 12-move drag whatever w_iso (2e-5 with LM, 6 x 14 web)
+            self.solver = cls(pb, P, pinned=self.pinned, rule="lm", backend=backend, **kw)
+            # one solve per accepted step, as the growth rule: the geodesic
+            # acceleration's second residual evaluation and solve buy little
+            # over 3 warm-started steps per move
+            self.solver.accelerate = False
         else:
             energy = session.settings.energy
             aux = session._aux_for_size() if energy == "osculating" else None

@@ -86,8 +86,30 @@ def test_isometric_drag_keeps_the_diagonal_frame():
         assert dev[w] < 1e-4
         assert d.record["distance"] < 0.1 * np.linalg.norm(bent(0.8)[-2, -2] - P[-2, -2])
         assert np.array_equal(Q.reshape(-1, 3)[centre], P.reshape(-1, 3)[centre])
-        assert evaluate(Q, "GGG").E_c < 1e-3  # an isometric image is nearly GGG
-    assert dev[10.0] < 0.5 * dev[1.0]
+        # an isometric image is nearly GGG (with the LM drag: 4.7e-5 at w 1,
+        # 1.1e-3 at w 10, where the web follows the bending further)
+        assert evaluate(Q, "GGG").E_c < 2e-3
+    assert dev[10.0] < 0.6 * dev[1.0]
+
+
+def test_a_pull_along_the_surface_keeps_the_diagonals():
+    """A mouse moving in the view plane pulls the vertex along the surface,
+    which no isometry reaches. The drag's steps must still lower the energy:
+    with the growth rule's fixed-damping GN (no acceptance test) the quads'
+    diagonals drifted 17 % over a 12-move drag whatever w_iso (QA, Blender's
+    default view); with the LM they stay within 1e-3."""
+    P = an.cylinder_ggg(M, N, H)
+    v = (M // 2) * N + N // 2
+    p = P.reshape(-1, 3)
+    t = (p[v + 1] - p[v - 1]) / np.linalg.norm(p[v + 1] - p[v - 1])
+    for w in (1.0, 10.0):
+        s = WebSession(P, Settings(kind="GGG", weights=Weights(fair=2e-3)), np.arange(N), P[0].copy())
+        d = DR.Drag(s, v, [], isometric=True, iso_weight=w)
+        for k in range(1, 13):
+            Q = d.move(p[v] + 0.02 * H * k * t)
+        dev = max(ISO.iso_deviation(Q, P).values())
+        assert np.isfinite(Q).all() and dev < 1e-3  # 9.9e-5 and 2.9e-4
+        assert d.record["status"] == "ok"
 
 
 def test_polish_returns_an_accurate_ggg_web():
@@ -97,7 +119,7 @@ def test_polish_returns_an_accurate_ggg_web():
     rep = ISO.polish(s)
     assert rep["E_c"] <= 1e-5 and rep["E_c"] == pytest.approx(evaluate(s.P, "GGG").E_c)
     assert rep["E_c_before"] > rep["E_c"]
-    assert 0 < rep["max_displacement_rel"] < 0.05
+    assert 0 < rep["max_displacement_rel"] < 0.06  # 0.057 (LM drag), 0.044 (GN drag, before)
     assert rep["max_displacement"] == pytest.approx(np.linalg.norm(s.P - Q, axis=2).max())
     assert rep["max_displacement_rel"] == pytest.approx(rep["max_displacement"] / W.bbd(Q))
 
