@@ -107,7 +107,11 @@ class DragTool:
         if type_ in MOVE_EVENTS:
             self.drag.move(self.target(mouse))
             rec = self.drag.record
-            self.message = (f"E_c {rec['E_c']:.3g}, {rec['distance']:.3g} from the mouse"
+            # the solver's energy for its current state (E_iso when isometric),
+            # not the panel's E_c, which is evaluated on release
+            energy = (f"E_iso {rec['E_iso']:.3g}" if "E_iso" in rec
+                      else f"E_c (solver) {rec['E_c']:.3g}")
+            self.message = (f"{energy}, {rec['distance']:.3g} from the mouse"
                             + ("" if rec["status"] == "ok" else f" ({rec['status']})"))
             return MOVED
         if type_ == "LEFTMOUSE" and value == "RELEASE":

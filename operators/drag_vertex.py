@@ -126,6 +126,7 @@ def begin(op, context, event):
     op._tool = tool
     op._obj_name = obj.name
     op._co0 = read_co32(obj.data)
+    op._E_c0 = float(obj.gridshell.E_c)
     op._t0 = time.perf_counter()
     op._oneshot = False
     op._moves = 0
@@ -218,11 +219,41 @@ def finish(op, context, obj) -> None:
     obj.gridshell.status = "isometric drag" if tool.isometric else "drag"
     msg = (f"dragged {tool.vertex_label(tool.vertex)} ({tool.drag.moves} moves): "
            + webstate.summary(obj))
+    dev = None
     if tool.isometric:
-        dev = ISO.iso_deviation(session.P, tool.drag._start[0])
-        msg += (f"; isometry kept within {max(dev.values()):.2g} (relative); "
+        dev = max(ISO.iso_deviation(session.P, tool.drag._start[0]).values())
+        msg += (f"; isometry kept within {dev:.2g} (relative); "
                 "Polish returns it to an accurate GGG web")
-    op.report({"INFO"}, msg)
+    warning = broken_web_warning(obj, getattr(op, "_E_c0", 0.0), dev)
+    if warning:
+        obj.gridshell.status = "drag: " + warning.split(":")[0]
+    op.report({"WARNING"} if warning else {"INFO"}, msg + (f"; {warning}" if warning else ""))
+
+
+#: A committed drag that leaves E_c above max(BROKEN_FACTOR x its start,
+#: BROKEN_E_C) is reported as a warning: the target was out of reach. An
+#: isometric drag raises E_c by design (Polish follows); it is reported when
+#: the quads' diagonal frames moved by more than BROKEN_ISO (relative).
+BROKEN_FACTOR = 100.0
+BROKEN_E_C = 1e-2
+BROKEN_ISO = 1e-2
+
+
+def broken_web_warning(obj, E_c0: float, iso_deviation=None) -> str:
+    """The warning for a drag whose result is no longer near a web of its
+    kind, or no longer isometric to it (a target far out of reach), or ""."""
+    pg = obj.gridshell
+    if iso_deviation is not None:
+        if not iso_deviation > BROKEN_ISO:
+            return ""
+        return (f"the drag stretched the web (its quads' diagonals changed by up to "
+                f"{100 * iso_deviation:.3g} %): the target was out of reach of an isometry; undo "
+                "(Ctrl+Z), or Polish")
+    if not pg.E_c > max(BROKEN_FACTOR * E_c0, BROKEN_E_C):
+        return ""
+    return (f"the web is far from a {pg.kind} web now (E_c {pg.E_c:.3g}, was {E_c0:.3g}; largest "
+            f"angle error {max(pg.angle_max):.3g}°): the target was out of reach; undo (Ctrl+Z) "
+            "or Optimize")
 
 
 def scripted_drag(op, context):

@@ -210,6 +210,27 @@ def test_several_pins_are_all_kept_and_unpinning_leaves_none_behind():
     assert np.array_equal(co32(web).reshape(-1, 3)[[pins[0], pins[2]]], before)
 
 
+def test_a_drag_far_out_of_reach_is_committed_with_a_warning():
+    """No NaN and no crash for a mouse thousands of pixels away, but the web
+    is no longer near a GGG web: the commit says so (it said INFO)."""
+    web = build(curve=make_curve(), kind="GGG")
+    x, y = screen_xy(web, V)
+    op = StandIn()
+    res = drive(op, [ev("MOUSEMOVE", x=x + 3000, y=y + 3000),
+                     ev("LEFTMOUSE", "RELEASE", x + 3000, y + 3000)], first=ev("LEFTMOUSE", "PRESS", x, y))
+    assert res[-1] == {"FINISHED"}
+    assert np.isfinite(co32(web)).all()
+    kind, msg = op.reports[-1]
+    assert kind == "WARNING" and "out of reach" in msg and "undo" in msg, op.reports
+    # an ordinary drag stays INFO
+    web = build(curve=make_curve("A2"), kind="GGG")
+    x, y = screen_xy(web, V)
+    op = StandIn()
+    drive(op, [ev("MOUSEMOVE", x=x + 5, y=y + 5), ev("LEFTMOUSE", "RELEASE", x + 5, y + 5)],
+          first=ev("LEFTMOUSE", "PRESS", x, y))
+    assert op.reports[-1][0] == "INFO", op.reports
+
+
 def test_a_click_away_from_the_web_passes_through():
     web = build(curve=make_curve(), kind="GGG")
     before = co32(web).copy()
