@@ -58,8 +58,13 @@ class GRIDSHELL_OT_polish(bpy.types.Operator):
         pg = obj.gridshell
         pg.status = (f"polished: moved at most {rep['max_displacement_rel']:.2e} of the "
                      "bounding-box diagonal")
-        self.report({"INFO"}, (f"polished in {rep['iterations']} iterations: E_c "
-                               f"{rep['E_c_before']:.3g} → {rep['E_c']:.3g}; largest displacement "
-                               f"{rep['max_displacement']:.4g} = {rep['max_displacement_rel']:.3e} "
-                               "of the bounding-box diagonal"))
+        msg = (f"polished in {rep['iterations']} iterations: E_c {rep['E_c_before']:.3g} → "
+               f"{rep['E_c']:.3g}; largest displacement {rep['max_displacement']:.4g} = "
+               f"{rep['max_displacement_rel']:.3e} of the bounding-box diagonal")
+        short = self.tolerance > 0 and not rep["E_c"] <= self.tolerance
+        if short:  # not an accurate GGG web yet: say so, not just "polished"
+            msg += (f"; E_c is still above the tolerance {self.tolerance:g}: Polish again or give "
+                    "it more iterations")
+            pg.status = "polish stopped above the tolerance: " + pg.status.split(": ", 1)[1]
+        self.report({"WARNING"} if short else {"INFO"}, msg)
         return {"FINISHED"}

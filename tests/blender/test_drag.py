@@ -313,6 +313,15 @@ def test_isometric_drag_then_polish():
     check_consistent(web, 6)
 
 
+def test_polish_that_stops_above_the_tolerance_says_so():
+    """It reported 'polished' at E_c 1.3e-5 with the tolerance at 1e-5."""
+    web = build(curve=make_curve(), kind="GGG")
+    assert bpy.ops.gridshell.polish(iterations=1, tolerance=1e-30) == {"FINISHED"}
+    assert web.gridshell.status.startswith("polish stopped above the tolerance: moved at most")
+    assert bpy.ops.gridshell.polish(iterations=30) == {"FINISHED"}
+    assert web.gridshell.status.startswith("polished: moved at most")
+
+
 def test_polish_refuses_non_ggg_webs():
     web = build(curve=make_curve(), kind="AGG")
     before = co32(web).copy()
