@@ -142,6 +142,23 @@ def shared_mesh_users(obj) -> list:
     return [o.name for o in bpy.data.objects if o.data == me and o != obj]
 
 
+def _check_grid_edges(obj, m: int, n: int) -> None:
+    """InputError unless every edge of the web's mesh joins grid neighbours
+    (a V, U or W edge) and all V and U edges are there. The vertex count
+    alone missed a reordered mesh (Sort Elements): its coordinates were
+    then taken as the user's edit and solved into a broken web."""
+    me = obj.data
+    ed = np.empty(len(me.edges) * 2, dtype=np.int64)
+    me.edges.foreach_get("vertices", ed)
+    masks = webmesh.family_masks(ed.reshape(-1, 2), n)
+    ok = masks["V"] | masks["U"] | masks["W"]
+    if ok.all() and masks["V"].sum() == m * (n - 1) and masks["U"].sum() == (m - 1) * n:
+        return
+    raise InputError(f"web '{obj.name}': its vertices no longer form its {m} × {n} grid (the vertex "
+                     "order or the edges were edited, e.g. by Sort Elements); use Reset or build "
+                     "a new web")
+
+
 def load_session(obj, *, reset: bool = False) -> S.WebSession:
     """Rebuild the web's :class:`WebSession` from its stored state.
 
@@ -174,6 +191,7 @@ def load_session(obj, *, reset: bool = False) -> S.WebSession:
             raise InputError(
                 f"web '{obj.name}' has {len(co)} vertices, not rows × cols = {m} × {n} = {m * n}: "
                 "its topology was edited; use Reset or build a new web")
+        _check_grid_edges(obj, m, n)
         P = _arr(st, "P").reshape(m, n, 3)
         if np.array_equal(P.reshape(-1, 3).astype(np.float32), co.astype(np.float32)):
             if "aux" in st:

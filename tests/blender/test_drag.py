@@ -275,6 +275,32 @@ def test_web_with_deleted_vertices_is_refused_untouched():
     assert np.array_equal(co32(web), before)
 
 
+def test_web_with_reordered_vertices_is_refused_untouched():
+    """Sort Elements > Randomize keeps the vertex count: the scrambled
+    coordinates were taken as the user's edit and solved into a broken web."""
+    import bmesh
+
+    web = build(curve=make_curve(), kind="GGG")
+    bm = bmesh.new()
+    bm.from_mesh(web.data)
+    order = np.random.default_rng(3).permutation(len(bm.verts))
+    bm.verts.ensure_lookup_table()
+    rank = {v: int(order[i]) for i, v in enumerate(bm.verts)}
+    bm.verts.sort(key=lambda v: rank[v])
+    bm.to_mesh(web.data)
+    bm.free()
+    before = co32(web).copy()
+    x, y = screen_xy(web, V)
+    op = StandIn()
+    assert drive(op, [], first=ev("LEFTMOUSE", "PRESS", x, y)) == [{"CANCELLED"}]
+    kind, msg = op.reports[-1]
+    assert kind == "ERROR" and "no longer form its 6 × 14 grid" in msg, msg
+    assert np.array_equal(co32(web), before)
+    with pytest.raises(RuntimeError, match="no longer form"):
+        bpy.ops.gridshell.propagate(rows=1)
+    assert bpy.ops.gridshell.reset() == {"FINISHED"}  # Reset rebuilds the grid
+
+
 def test_scripted_drag_runs_one_drag_step():
     web = build(curve=make_curve(), kind="GGG")
     target = tuple(web_array(web).reshape(-1, 3)[V] + (0.0, 0.0, 0.15))
