@@ -37,14 +37,10 @@ def moved_vertices(obj) -> tuple:
 
 
 def keep_edits(session, ids) -> None:
-    """Approximated vertices the user moved keep their new place as their
-    approximation target, so Optimize and Propagate do not pull them back."""
-    a = np.asarray(session.appro_ids, int).ravel()
-    hit = np.isin(a, ids)
-    if hit.any():
-        pos = np.array(session.appro_pos, float).reshape(-1, 3)
-        pos[hit] = session.P.reshape(-1, 3)[a[hit]]
-        session.appro_pos = pos
+    """The vertices the user moved keep their new place
+    (:meth:`solver.session.WebSession.hold`), so Optimize and Propagate do
+    not pull them back."""
+    session.hold(ids)
 
 
 class GRIDSHELL_OT_resolve_edits(bpy.types.Operator):

@@ -9,7 +9,9 @@ results. The arrays go into the ID property group ``obj["gridshell_state"]``
 ====================  ==========================================================
 ``P``                 current positions, rows*cols*3
 ``aux``, ``aux_shape``  the solver's auxiliaries (normals, binormals) for ``P``
-``appro_ids/pos``     first-strip approximation targets (paper Eq. 10)
+``appro_ids/pos``     approximation targets (paper Eq. 10): the first strip and
+                      the edits held by drags and Re-solve Keeping Edits
+``reset_appro_*``     the approximation set of the reset point
 ``guide_points``      guide polyline (k*3) and ``guide_column`` (absent: none)
 ``L``                 reference length of the session
 ``reset_P``           positions of the last Build Web or Re-solve
@@ -103,6 +105,14 @@ def store(obj, session, *, reset: bool) -> None:
     if reset:
         st["reset_P"] = st["P"]
         st["reset_rows"] = int(m)
+        # the approximation set grows with held edits (WebSession.hold):
+        # Reset goes back to this one
+        for key in ("reset_appro_ids", "reset_appro_pos"):
+            st.pop(key, None)
+        st["reset_has_appro"] = int("appro_ids" in st)
+        if "appro_ids" in st:
+            st["reset_appro_ids"] = st["appro_ids"]
+            st["reset_appro_pos"] = st["appro_pos"]
         if "aux" in st:
             st["reset_aux"] = st["aux"]
             st["reset_aux_shape"] = st["aux_shape"]
@@ -200,6 +210,9 @@ def load_session(obj, *, reset: bool = False) -> S.WebSession:
             P = co.reshape(m, n, 3)
     ids = _arr(st, "appro_ids", np.int64)
     pos = _arr(st, "appro_pos")
+    if reset and "reset_has_appro" in st:  # (files saved before it was kept: the current set)
+        ids = _arr(st, "reset_appro_ids", np.int64)
+        pos = _arr(st, "reset_appro_pos")
     guide = None
     if "guide_points" in st:
         guide = OPT.Guide(_arr(st, "guide_points").reshape(-1, 3), int(st["guide_column"]))

@@ -408,20 +408,17 @@ class Drag:
         """End the drag keeping the result (one undo step for the operator).
 
         The drag's point targets are removed from the session. With
-        ``keep_edits``, approximated vertices the drag was allowed to move (the
-        targeted ones, or all of them with the approximation off) get their
-        committed positions as new approximation targets, so that the next
-        Optimize or Propagate does not pull the edit back."""
+        ``keep_edits``, the dragged vertices, and with the approximation off
+        every approximated vertex, are held at their committed positions
+        (:meth:`WebSession.hold`), so that the next Optimize or Propagate
+        does not pull the edit back."""
         self._alive()
         s = self.session
         s.targets = self._start[2]
         if keep_edits and self.moves:
-            ids = np.asarray(s.appro_ids, int).ravel()
-            free = np.ones(ids.size, bool) if not self.approximate else np.isin(ids, self.vertex)
-            if free.any():
-                pos = np.array(s.appro_pos, float).reshape(-1, 3)
-                pos[free] = s.P.reshape(-1, 3)[ids[free]]
-                s.appro_pos = pos
+            held = self.vertex if self.approximate else np.concatenate(
+                [np.asarray(s.appro_ids, int).ravel(), self.vertex])
+            s.hold(held)
         if self.isometric:
             s.aux = None  # E_iso carries no auxiliaries: recompute them from the geometry
         s.status = "drag"

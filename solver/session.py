@@ -188,6 +188,25 @@ class WebSession:
             self.P = solver._to_input(solver.X).reshape(self.P.shape)
             self.aux = solver.aux.copy()
 
+    def hold(self, ids):
+        """Keep the vertices ``ids`` (flat indices) where they are now: as
+        approximation targets (Eq. 10, weight λ_appro) for later Optimize and
+        Propagate rounds. Approximated ones get their current position as
+        target; the others join the approximation set. The edits of a drag or
+        of Re-solve Keeping Edits are held so; without it fairness pulled an
+        interior edit 30-84 % back on the next Propagate."""
+        ids = np.unique(np.asarray(ids, int).ravel())
+        if ids.size == 0:
+            return
+        X = self.P.reshape(-1, 3)
+        a = np.asarray(self.appro_ids, int).ravel()
+        pos = np.array(self.appro_pos, float).reshape(-1, 3)
+        hit = np.isin(a, ids)
+        pos[hit] = X[a[hit]]
+        new = ids[~np.isin(ids, a)]
+        self.appro_ids = np.concatenate([a, new])
+        self.appro_pos = np.concatenate([pos, X[new]])
+
     def optimize(self, iterations: int, **kw):
         """Run :meth:`optimize_steps` to the end; returns the records."""
         return list(self.optimize_steps(iterations, **kw))

@@ -301,6 +301,23 @@ def test_web_with_reordered_vertices_is_refused_untouched():
     assert bpy.ops.gridshell.reset() == {"FINISHED"}  # Reset rebuilds the grid
 
 
+def test_propagate_keeps_a_committed_drag_and_reset_forgets_it():
+    web = build(curve=make_curve(), kind="GGG")
+    n0 = len(web["gridshell_state"]["appro_ids"])
+    start = web_array(web).reshape(-1, 3)[V].copy()
+    target = tuple(start + (0.0, 0.0, 0.15))
+    assert bpy.ops.gridshell.drag_vertex(vertex=V, target=target, iterations=10) == {"FINISHED"}
+    edited = web_array(web).reshape(-1, 3)[V].copy()
+    assert V in list(web["gridshell_state"]["appro_ids"])
+    assert bpy.ops.gridshell.propagate(rows=1) == {"FINISHED"}
+    moved = np.linalg.norm(web_array(web).reshape(-1, 3)[V] - edited)
+    assert moved < 0.05 * np.linalg.norm(edited - start), moved
+    check_consistent(web, 7)
+    assert bpy.ops.gridshell.reset() == {"FINISHED"}
+    assert len(web["gridshell_state"]["appro_ids"]) == n0 and V not in list(web["gridshell_state"]["appro_ids"])
+    assert np.allclose(web_array(web).reshape(-1, 3)[V], start, atol=1e-6)
+
+
 def test_scripted_drag_runs_one_drag_step():
     web = build(curve=make_curve(), kind="GGG")
     target = tuple(web_array(web).reshape(-1, 3)[V] + (0.0, 0.0, 0.15))

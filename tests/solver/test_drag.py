@@ -270,3 +270,33 @@ def test_view_plane_point_hand_computed():
         DR.project([0, 0, 0], np.eye(3), REGION)
     with pytest.raises(InputError):
         DR.project([0, 0, 0], np.eye(4), (0, 10))
+
+
+def test_a_committed_interior_edit_is_held_by_later_rounds():
+    """A QA pass: Propagate after a drag moved the dragged vertex 30-84 % of
+    the edit back (fairness pulls, nothing held it). Committed edits are
+    held as approximation targets (WebSession.hold)."""
+    s = session()
+    v = (M // 2) * N + N // 2  # interior, not approximated
+    p0 = s.P.reshape(-1, 3)[v].copy()
+    target = p0 + 0.05 * radial(p0)
+    d = DR.Drag(s, v)
+    for _ in range(5):
+        d.move(target)
+    d.commit()
+    edited = s.P.reshape(-1, 3)[v].copy()
+    assert v in s.appro_ids
+    s.optimize(20, rule="gn")
+    list(s.grow_steps(1))
+    kept = np.linalg.norm(s.P.reshape(-1, 3)[v] - edited) / np.linalg.norm(edited - p0)
+    assert kept < 0.01, kept  # 4e-4
+    # without holding, the same rounds pull it back much further
+    s2 = session()
+    d2 = DR.Drag(s2, v)
+    for _ in range(5):
+        d2.move(target)
+    d2.commit(keep_edits=False)
+    s2.optimize(20, rule="gn")
+    list(s2.grow_steps(1))
+    lost = np.linalg.norm(s2.P.reshape(-1, 3)[v] - edited) / np.linalg.norm(edited - p0)
+    assert lost > 0.3, lost  # 0.68
