@@ -266,12 +266,18 @@ def test_web_with_deleted_vertices_is_refused_untouched():
     bmesh.ops.delete(bm, geom=[bm.verts[5], bm.verts[6]], context="VERTS")
     bm.to_mesh(web.data)
     bm.free()
+    press_is_refused(web, "topology was edited", "82 vertices")
+
+
+def press_is_refused(web, *words):
+    """A press on the web is cancelled with an ERROR naming ``words`` and
+    leaves the mesh as it was."""
     before = co32(web).copy()
     x, y = screen_xy(web, V)
     op = StandIn()
     assert drive(op, [], first=ev("LEFTMOUSE", "PRESS", x, y)) == [{"CANCELLED"}]
     kind, msg = op.reports[-1]
-    assert kind == "ERROR" and "topology was edited" in msg and "82 vertices" in msg
+    assert kind == "ERROR" and all(w in msg for w in words), msg
     assert np.array_equal(co32(web), before)
 
 
@@ -289,13 +295,7 @@ def test_web_with_reordered_vertices_is_refused_untouched():
     bm.verts.sort(key=lambda v: rank[v])
     bm.to_mesh(web.data)
     bm.free()
-    before = co32(web).copy()
-    x, y = screen_xy(web, V)
-    op = StandIn()
-    assert drive(op, [], first=ev("LEFTMOUSE", "PRESS", x, y)) == [{"CANCELLED"}]
-    kind, msg = op.reports[-1]
-    assert kind == "ERROR" and "no longer form its 6 × 14 grid" in msg, msg
-    assert np.array_equal(co32(web), before)
+    press_is_refused(web, "no longer form its 6 × 14 grid")
     with pytest.raises(RuntimeError, match="no longer form"):
         bpy.ops.gridshell.propagate(rows=1)
     assert bpy.ops.gridshell.reset() == {"FINISHED"}  # Reset rebuilds the grid
