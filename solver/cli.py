@@ -180,10 +180,12 @@ def cmd_design(args) -> int:
     design = {}
     if args.config:
         design.update(DS.load_config(args.config))
+    from_file = {str(k).replace("_", "-") for k in design}
     for k, v in vars(args).items():
         if k in ("command", "config", "json") or v is None:
             continue
         design[k.replace("_", "-")] = v
+        from_file.discard(k.replace("_", "-"))
     d = DS.normalize(design)
     if not d["out"]:
         raise InputError("no output file: give --out WEB.obj")
@@ -191,7 +193,13 @@ def cmd_design(args) -> int:
     # --quiet silences progress only: warnings (ignored options, growth
     # stopped, flipped quads) still go to stderr
     log = None if d["quiet"] else _stderr
-    session, report = DS.run(d, log, warn=_stderr)
+
+    def warn(line):
+        # an ignored option the user did not type: say where it came from
+        key = line[len("warning: --"):].split(" ", 1)[0] if line.startswith("warning: --") else None
+        _stderr(line + (f" (set in {args.config})" if key in from_file else ""))
+
+    session, report = DS.run(d, log, warn=warn)
     report = _jsonable(report)
     text = json.dumps(report, indent=1) if d["report"] else None
     objio.write_web_obj(d["out"], session.P, session.kind)

@@ -656,3 +656,15 @@ def test_fabricate_warns_about_an_implausible_unit_scale(tmp_path):
     p = solver("fabricate", ref("GGG.obj"), "--kind", "GGG", "--cols", 36, "--every", 3,
                "--unit-scale", 1e-6, "--width", 0.04, "--out", tmp_path / "dust")
     assert p.returncode == 0 and "check the unit scale" in p.stderr, p.stderr
+
+
+def test_an_ignored_option_from_a_design_file_says_where_it_came_from(tmp_path):
+    cfg = tmp_path / "d.json"
+    cfg.write_text(json.dumps({"kind": "GGG", "width-start": 0.8, "rows": 3, "iterations": 0}))
+    out = tmp_path / "W.obj"
+    objio.write_web_obj(out, objio.read_web_obj(ref("GGG.obj"), cols=36)[0][:3], "GGG")
+    p = solver("design", "--config", cfg, "--web", out, "--out", tmp_path / "X.obj")
+    assert p.returncode == 0, p.stderr
+    assert "--width-start is ignored with --web" in p.stderr and f"(set in {cfg})" in p.stderr
+    p = solver("design", "--config", cfg, "--web", out, "--width-start", 0.9, "--out", tmp_path / "X.obj")
+    assert "--width-start is ignored" in p.stderr and "set in" not in p.stderr, p.stderr
