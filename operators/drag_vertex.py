@@ -144,10 +144,14 @@ def _end(op, context):
     _redraw(context)
 
 
-def _restore(op, context):
+def _restore(op, context) -> bool:
+    """Write the press-time coordinates back; False when the mesh no longer
+    has the web's vertex count (edited during the drag) and so cannot take them."""
     obj = bpy.data.objects.get(op._obj_name)
     if obj is not None and len(obj.data.vertices) * 3 == op._co0.size:
         write_co32(obj.data, op._co0)
+        return True
+    return obj is None
 
 
 def modal(op, context, event):
@@ -199,9 +203,12 @@ def modal(op, context, event):
     except Exception as exc:  # noqa: BLE001 - restore the web, one line
         if tool.drag is not None and not tool.drag.done:
             tool.drag.cancel()
-        _restore(op, context)
+        restored = _restore(op, context)
         _end(op, context)
-        op.report({"ERROR"}, "Drag Web Vertex: " + error_line(exc) + "; the web is as it was")
+        op.report({"ERROR"}, "Drag Web Vertex: " + error_line(exc) + (
+            "; the web is as it was" if restored else
+            "; its mesh was edited during the drag and keeps the drag's last coordinates: "
+            "undo (Ctrl+Z) or Reset"))
         return {"CANCELLED"}
 
 

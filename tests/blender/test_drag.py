@@ -318,6 +318,29 @@ def test_propagate_keeps_a_committed_drag_and_reset_forgets_it():
     assert np.allclose(web_array(web).reshape(-1, 3)[V], start, atol=1e-6)
 
 
+def test_a_mesh_edited_during_a_drag_is_not_called_restored():
+    """A script (or timer) adds a vertex while the drag runs: the next move
+    fails; the press-time coordinates no longer fit, so the message must not
+    say 'the web is as it was'."""
+    import bmesh
+
+    web = build(curve=make_curve(), kind="GGG")
+    x, y = screen_xy(web, V)
+    op = StandIn()
+    res = drive(op, [ev("MOUSEMOVE", x=x + 5, y=y + 5)], first=ev("LEFTMOUSE", "PRESS", x, y))
+    assert res[-1] == {"RUNNING_MODAL"}
+    bm = bmesh.new()
+    bm.from_mesh(web.data)
+    bm.verts.new((0.0, 0.0, 9.0))
+    bm.to_mesh(web.data)
+    bm.free()
+    with override():
+        r = bpy.types.GRIDSHELL_OT_drag_vertex.modal(op, bpy.context, ev("MOUSEMOVE", x=x + 9, y=y + 9))
+    assert r == {"CANCELLED"}
+    kind, msg = op.reports[-1]
+    assert kind == "ERROR" and "was edited during the drag" in msg and "as it was" not in msg, msg
+
+
 def test_scripted_drag_runs_one_drag_step():
     web = build(curve=make_curve(), kind="GGG")
     target = tuple(web_array(web).reshape(-1, 3)[V] + (0.0, 0.0, 0.15))
