@@ -36,11 +36,12 @@ def moved_vertices(obj) -> tuple:
     return ids, co[ids]
 
 
-def keep_edits(session, ids) -> None:
-    """The vertices the user moved keep their new place
-    (:meth:`solver.session.WebSession.hold`), so Optimize and Propagate do
-    not pull them back."""
-    session.hold(ids)
+def keep_edits(session, ids, positions=None) -> None:
+    """The vertices the user moved are held where the user put them
+    (``positions``; :meth:`solver.session.WebSession.hold`), so Optimize and
+    Propagate do not pull them back (several edits at once leave the solve
+    short of some of them: holding the solved place kept that compromise)."""
+    session.hold(ids, positions)
 
 
 class GRIDSHELL_OT_resolve_edits(bpy.types.Operator):
@@ -94,7 +95,7 @@ class GRIDSHELL_OT_resolve_edits(bpy.types.Operator):
         except Exception as exc:  # noqa: BLE001 - the mesh keeps the user's edits untouched
             self.report({"ERROR"}, "Re-solve Keeping Edits: " + error_line(exc))
             return {"CANCELLED"}
-        keep_edits(session, ids)
+        keep_edits(session, ids, pos)
         session.status = "edits kept"
         webmesh.write_coords(obj.data, session.P)
         webstate.store(obj, session, reset=False)

@@ -210,9 +210,15 @@ def load_session(obj, *, reset: bool = False) -> S.WebSession:
             P = co.reshape(m, n, 3)
     ids = _arr(st, "appro_ids", np.int64)
     pos = _arr(st, "appro_pos")
-    if reset and "reset_has_appro" in st:  # (files saved before it was kept: the current set)
+    if reset and "reset_has_appro" in st:
         ids = _arr(st, "reset_appro_ids", np.int64)
         pos = _arr(st, "reset_appro_pos")
+    elif reset and ids is not None:
+        # a file saved before the reset point kept its approximation set:
+        # the current one, without ids beyond the reset web (a drag on a row
+        # that Reset removes made every later solve fail)
+        keep = ids < P.shape[0] * n
+        ids, pos = ids[keep], pos.reshape(-1, 3)[keep]
     guide = None
     if "guide_points" in st:
         guide = OPT.Guide(_arr(st, "guide_points").reshape(-1, 3), int(st["guide_column"]))

@@ -188,17 +188,21 @@ class WebSession:
             self.P = solver._to_input(solver.X).reshape(self.P.shape)
             self.aux = solver.aux.copy()
 
-    def hold(self, ids):
-        """Keep the vertices ``ids`` (flat indices) where they are now: as
-        approximation targets (Eq. 10, weight λ_appro) for later Optimize and
-        Propagate rounds. Approximated ones get their current position as
+    def hold(self, ids, positions=None):
+        """Keep the vertices ``ids`` (flat indices) where they are now, or at
+        ``positions`` ((k, 3), the user's own edit, when a solve left them
+        short of it): as approximation targets (Eq. 10, weight λ_appro) for
+        later Optimize and Propagate rounds. Approximated ones get the new
         target; the others join the approximation set. The edits of a drag or
         of Re-solve Keeping Edits are held so; without it fairness pulled an
         interior edit 30-84 % back on the next Propagate."""
-        ids = np.unique(np.asarray(ids, int).ravel())
+        ids = np.asarray(ids, int).ravel()
+        X = self.P.reshape(-1, 3).copy()
+        if positions is not None:
+            X[ids] = np.asarray(positions, float).reshape(-1, 3)
+        ids = np.unique(ids)
         if ids.size == 0:
             return
-        X = self.P.reshape(-1, 3)
         a = np.asarray(self.appro_ids, int).ravel()
         pos = np.array(self.appro_pos, float).reshape(-1, 3)
         hit = np.isin(a, ids)

@@ -341,6 +341,27 @@ def test_a_mesh_edited_during_a_drag_is_not_called_restored():
     assert kind == "ERROR" and "was edited during the drag" in msg and "as it was" not in msg, msg
 
 
+def test_reset_of_a_file_from_before_the_reset_approximation_set():
+    """A .blend saved before the reset point kept its approximation set:
+    Reset falls back to the current set, without the ids of rows it removes
+    (a held drag on such a row made every later solve fail)."""
+    web = build(curve=make_curve(), kind="GGG")
+    st = web["gridshell_state"]
+    for key in ("reset_has_appro", "reset_appro_ids", "reset_appro_pos"):
+        if key in st:
+            del st[key]
+    assert bpy.ops.gridshell.propagate(rows=2) == {"FINISHED"}
+    last = 7 * 14 + 6
+    target = tuple(web_array(web).reshape(-1, 3)[last] + (0.0, 0.0, 0.05))
+    assert bpy.ops.gridshell.drag_vertex(vertex=last, target=target) == {"FINISHED"}
+    assert last in list(web["gridshell_state"]["appro_ids"])
+    assert bpy.ops.gridshell.reset() == {"FINISHED"}
+    assert web.gridshell.rows == 6
+    assert max(web["gridshell_state"]["appro_ids"]) < 6 * 14
+    assert bpy.ops.gridshell.propagate(rows=1) == {"FINISHED"}
+    check_consistent(web, 7)
+
+
 def test_scripted_drag_runs_one_drag_step():
     web = build(curve=make_curve(), kind="GGG")
     target = tuple(web_array(web).reshape(-1, 3)[V] + (0.0, 0.0, 0.15))

@@ -108,3 +108,23 @@ def test_a_fold_without_crossings_is_a_fault():
     assert len(meshcheck.self_intersections(Q)) == 0 and len(meshcheck.flipped_faces(Q)) == 2
     fault = WebSession(Q, Settings(kind="GGG"), np.arange(n), Q[0].copy())._inner_fault()
     assert fault == "the web folds over near row 3 (quad 15 is flipped)"
+
+
+def test_hold_takes_the_users_positions_when_given():
+    """Re-solve Keeping Edits holds the vertices where the user put them, not
+    where a solve of several edits at once left them."""
+    import numpy as np
+    from solver import Settings, WebSession
+    from tests import analytic as an
+
+    P = an.cylinder_ggg(6, 7, h=0.1)
+    s = WebSession(P, Settings(kind="GGG"), np.arange(7), P[0].copy())
+    X = P.reshape(-1, 3)
+    mine = X[[3, 20]] + [0.0, 0.0, 0.01]
+    s.hold([3, 20], mine)
+    k3 = int(np.flatnonzero(s.appro_ids == 3)[0])
+    k20 = int(np.flatnonzero(s.appro_ids == 20)[0])
+    assert np.array_equal(s.appro_pos[k3], mine[0]) and np.array_equal(s.appro_pos[k20], mine[1])
+    assert s.appro_ids.size == 8  # 3 was approximated already, 20 joined
+    s.hold([9])  # without positions: where it is now
+    assert np.array_equal(s.appro_pos[-1], X[9])
