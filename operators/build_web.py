@@ -107,6 +107,7 @@ def make_build_job(context, faces=None):
     pg.faces = faces
     pg.source = src.name
     pg.design = webstate.design_json(d, names)
+    pg.guide_object, pg.guide_linked = gs.guide, gs.guide is not None
     pg.iterations, pg.tolerance = d["iterations"], d["tolerance"]
     pg.lambda_fair, pg.lambda_appro, pg.lambda_guide = gs.lambda_fair, gs.lambda_appro, gs.lambda_guide
     pg.warning = webstate.WARNING_SEP.join(notes)

@@ -53,8 +53,22 @@ class GuideMissing(InputError):
 # the guide of a web
 # ---------------------------------------------------------------------------
 
+def guide_object(obj):
+    """The web's guide curve object, or None if it was deleted: the stored
+    pointer (it follows renames), for webs built before it the object named
+    in the design."""
+    pg = obj.gridshell
+    if pg.guide_linked:
+        return pg.guide_object
+    name = guide_name(obj)
+    return bpy.data.objects.get(name) if name else None
+
+
 def guide_name(obj):
-    """Name of the web's guide curve object (from its design), or None."""
+    """Name of the web's guide curve object (the pointer's, else from its
+    design), or None."""
+    if obj.gridshell.guide_linked and obj.gridshell.guide_object is not None:
+        return obj.gridshell.guide_object.name
     try:
         d = json.loads(obj.gridshell.design) if obj.gridshell.design else {}
     except json.JSONDecodeError:
@@ -76,7 +90,7 @@ def fresh_guide(obj, session, depsgraph, angle: float = 0.0, rotation: float = 0
     if session.guide is None:
         raise InputError(f"web '{obj.name}' was built without a guide curve")
     name = guide_name(obj)
-    gob = bpy.data.objects.get(name) if name else None
+    gob = guide_object(obj)
     if gob is not None and not readers.is_in_scene(gob, depsgraph.scene):
         gob = None  # Delete unlinks it from the scene; a pointer may keep it in bpy.data
     if gob is None:
@@ -98,7 +112,7 @@ def fresh_guide(obj, session, depsgraph, angle: float = 0.0, rotation: float = 0
 def guide_key(obj, scene):
     """Changes when the guide curve, its placement or the sliders change."""
     name = guide_name(obj)
-    gob = bpy.data.objects.get(name) if name else None
+    gob = guide_object(obj)
     gs = scene.gridshell
     if gob is None or not readers.is_in_scene(gob, scene):  # deleted (Delete key: unlinked)
         return ("missing", name)

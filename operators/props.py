@@ -117,6 +117,12 @@ class GridshellWeb(bpy.types.PropertyGroup):
     faces: EnumProperty(name="Faces", items=FACE_ITEMS, default="TRIS")
     source: StringProperty(name="Source", description="Name of the object the web was built from")
     design: StringProperty(name="Design", description="The design (JSON, command-line keys)")
+    # the guide curve object itself: a pointer follows renames, a name could
+    # pick up an unrelated curve given the old name
+    guide_object: PointerProperty(name="Guide Curve", type=bpy.types.Object,
+                                  description="The guide curve this web was built with")
+    guide_linked: BoolProperty(name="Guide Linked", default=False,
+                               description="The guide is known by pointer (webs built before: by name)")
     # solver settings used by Propagate / Optimize / Re-solve
     iterations: IntProperty(name="Iterations", default=20, min=0, soft_max=1000,
                             description="Solver iterations per optimization round")

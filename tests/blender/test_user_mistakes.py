@@ -190,3 +190,22 @@ def test_a_web_scaled_to_zero_is_not_exported(tmp_path):
         bpy.ops.gridshell.export_web(filepath=str(tmp_path / "w.obj"))
     assert not (tmp_path / "w.obj").exists()
 
+
+
+def test_the_guide_is_followed_through_a_rename_and_not_replaced_by_its_old_name():
+    """The guide was found by name: renamed, its edits were ignored, and an
+    unrelated curve given the old name silently steered the web."""
+    web = build(curve=make_curve(), guide=make_curve("G", pts=GUIDE), kind="AGG")
+    g = bpy.data.objects["G"]
+    LG = mod("live_guide")
+    g.name = "Renamed guide"
+    assert LG.guide_object(web) == g and LG.guide_name(web) == "Renamed guide"
+    impostor = make_curve("G", pts=[(0.0, 0.0, 0.0), (1.0, 0.5, 0.0), (2.0, 0.4, 0.3), (3.0, 0.0, 1.0)])
+    assert impostor.name == "G"
+    assert LG.guide_object(web) == g
+    key = LG.guide_key(web, bpy.context.scene)
+    g.data.splines[0].points[3].co = (0.86, -0.76, 0.4, 1.0)  # the real guide edited
+    assert LG.guide_key(web, bpy.context.scene) != key
+    assert bpy.ops.gridshell.resolve() == {"FINISHED"}
+    G = np.array(web["gridshell_state"]["guide_points"].to_list()).reshape(-1, 3)
+    assert np.allclose(G[3], (0.86, -0.76, 0.4), atol=1e-6)
