@@ -268,7 +268,10 @@ class Drag:
 
     :meth:`move` writes every result into ``session.P`` (new arrays; the
     start copy is never touched), so the session always holds the web the
-    user sees. :attr:`record` holds the last move's energies and timing.
+    user sees. :attr:`record` holds the last move's energies and timing:
+    ``E_c`` and ``E_total`` are the solver's own for its state (for an
+    isometric drag ``E_c`` is the weighted E_iso, also in ``E_iso``); the
+    web's evaluated E_c is ``session.evaluate()``'s.
     """
 
     def __init__(self, session, vertex, pinned=(), *, approximate: bool = True,
