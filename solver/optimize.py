@@ -46,6 +46,7 @@ from . import linsys
 from . import schur
 from ._blas import blas_threads
 from . import web as W
+from .errors import InputError
 
 #: Mean edge length of the paper's first curve (curve5: length 2.0585, 35 edges),
 #: the length the paper's weights refer to.
@@ -101,6 +102,14 @@ class Weights:
     def as_dict(self):
         return {"lambda_fair": self.fair, "lambda_appro": self.appro,
                 "lambda_guide": self.guide, "lambda_target": self.target}
+
+
+def _count(k, what: str) -> int:
+    """A non-negative whole number of iterations or rows, or InputError
+    (a negative count used to run nothing and report 'stopped after -3')."""
+    if isinstance(k, (bool, np.bool_)) or not isinstance(k, (int, np.integer)) or k < 0:
+        raise InputError(f"{what} must be a whole number of at least 0, not {k!r}")
+    return int(k)
 
 
 @dataclass
@@ -777,6 +786,7 @@ class Solver:
         ``self.message`` say why it stopped. However it ends (also when the
         caller stops iterating), a GN run leaves the best state seen as the
         current state (GN iterates may rise), and a breakdown restores it."""
+        iterations = _count(iterations, "iterations")
         self.status, self.message = "max_iterations", f"stopped after {iterations} iterations"
         try:
             if tolerance > 0 and self._E["E_c"] <= tolerance:

@@ -149,6 +149,7 @@ class WebSession:
         web, yielding each iteration's history record. Stops early on E_c <=
         tolerance or a stalled energy. ``rule``: 'gn' or 'lm' (default: the
         settings' optimizer, 'auto' meaning 'lm', since this is a finished web)."""
+        iterations = OPT._count(iterations, "iterations")
         m, n = self.shape
         if min(m, n) < 3:
             return
@@ -231,6 +232,7 @@ class WebSession:
         row 0 (so row indices of existing vertices shift by one per row; the
         approximation targets follow). Not with a guide curve, which steers
         the rows after V_0."""
+        rows = OPT._count(rows, "rows")
         st = self.settings
         rule = "gn" if st.optimizer == "auto" else st.optimizer
         if before and self.guide is not None:

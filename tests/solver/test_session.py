@@ -128,3 +128,25 @@ def test_hold_takes_the_users_positions_when_given():
     assert s.appro_ids.size == 8  # 3 was approximated already, 20 joined
     s.hold([9])  # without positions: where it is now
     assert np.array_equal(s.appro_pos[-1], X[9])
+
+
+def test_negative_counts_are_bad_input():
+    """Solver.run(-3) ran nothing and said 'stopped after -3 iterations'."""
+    import numpy as np
+    import pytest
+    from solver import InputError, Settings, WebSession
+    from solver import optimize as OPT
+    from tests import analytic as an
+
+    P = an.cylinder_ggg(6, 7, h=0.1)
+    s = WebSession(P, Settings(kind="GGG"), np.arange(7), P[0].copy())
+    with pytest.raises(InputError, match="iterations must be a whole number of at least 0"):
+        s.optimize(-5)
+    with pytest.raises(InputError, match="rows must be"):
+        list(s.grow_steps(-2))
+    pb = OPT.Problem("GGG", 6, 7, 0.1, appro_ids=np.arange(7), appro_pos=P[0].copy())
+    with pytest.raises(InputError, match="iterations"):
+        OPT.Solver(pb, P).run(-3)
+    with pytest.raises(InputError, match="iterations"):
+        OPT.Solver(pb, P).run(2.5)
+    assert OPT.Solver(pb, P).run(0).nit == 0
