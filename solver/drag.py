@@ -317,7 +317,8 @@ class Drag:
             # positions, and for a target the quads cannot reach isometrically
             # (any pull along the surface) the fixed-damping GN steps, with no
             # acceptance test, did not converge: the diagonals drifted 17 %
-            # over a 12-move drag whatever w_iso (2e-5 with LM, 6 x 14 web)
+            # over a 12-move drag whatever w_iso (1.5e-4 with these LM steps,
+            # 6 x 14 web; tests/solver/test_iso.py: 2.4e-3 against < 1e-3)
             self.solver = cls(pb, P, pinned=self.pinned, rule="lm", backend=backend, **kw)
             # one solve per accepted step, as the growth rule: the geodesic
             # acceleration's second residual evaluation and solve buy little
