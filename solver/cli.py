@@ -19,8 +19,10 @@ from . import design as DS
 from . import objio
 from .energy import evaluate
 from .errors import InputError
+from .optimize import Weights
 
 EXIT_BAD_INPUT = 2
+_W = Weights()  # the defaults the help texts quote
 
 
 class _Parser(argparse.ArgumentParser):
@@ -32,40 +34,62 @@ def _design_parser(sub):
     p = sub.add_parser("design", help="build a web from a curve, a strip or a web",
                        description="Build a GGG, AGG or AAG web (see README).")
     A = p.add_argument
-    A("--kind", type=str.upper, choices=DS.CHOICES["kind"])
+    A("--kind", type=str.upper, choices=DS.CHOICES["kind"],
+      help="web type (required unless a --strip/--web file's header names it)")
     src = p.add_mutually_exclusive_group()
     src.add_argument("--curve", help="first curve V_0 (curve OBJ)")
     src.add_argument("--strip", help="first strip (2-row web OBJ)")
     src.add_argument("--web", help="existing web (web OBJ) to grow or optimize")
     A("--curve2", help="second curve V_1 (with --curve; paper Fig. 21)")
     A("--cols", type=int, help="resample curves to N points; row length of header-less web files")
-    A("--diagonal", choices=DS.CHOICES["diagonal"])
+    A("--diagonal", choices=DS.CHOICES["diagonal"],
+      help="diagonals of --strip/--web input: main (r,c)->(r+1,c+1) or mirrored "
+           "(r,c)->(r+1,c-1); auto (default) tests webs of 3+ rows, takes main for strips")
     A("--guide", help="guide curve (curve OBJ) for AGG and GGG")
     A("--guide-angle", type=float, help="align the guide: angle of its first edge, degrees")
     A("--guide-rotation", type=float, help="align the guide: rotation about its first edge, degrees")
-    A("--rows", type=int, help="total row count of the result")
-    A("--iterations", type=int, help="solver iterations per optimization round (0: propagate only)")
-    A("--tolerance", type=float, help="stop when E_c <= X (0: run every iteration)")
-    A("--optimize-every", type=int, help="optimize after every K new rows")
-    A("--sweeps", type=int, help="adjustment sweeps per new row (AGG, AAG)")
-    A("--lambda-fair", type=float)
-    A("--lambda-appro", type=float)
-    A("--lambda-guide", type=float)
-    A("--approximate", choices=DS.CHOICES["approximate"])
+    A("--rows", type=int, help="total row count of the result (required)")
+    A("--iterations", type=int,
+      help=f"solver iterations per optimization round (default {DS.DEFAULTS['iterations']}; "
+           "0: propagate only)")
+    A("--tolerance", type=float,
+      help=f"stop when E_c <= X (default {DS.DEFAULTS['tolerance']:g}; 0: run every iteration)")
+    A("--optimize-every", type=int, help="optimize after every K new rows (default 1)")
+    A("--sweeps", type=int,
+      help=f"adjustment sweeps per new row, AGG and AAG (default {DS.DEFAULTS['sweeps']})")
+    A("--lambda-fair", type=float,
+      help=f"λ_fair, fairness weight (default {_W.fair:g}, the paper's)")
+    A("--lambda-appro", type=float,
+      help=f"λ_appro, weight of the closeness to the first curve or strip (default {_W.appro:g}; "
+           "lowered by the final polish unless given)")
+    A("--lambda-guide", type=float,
+      help=f"λ_guide, guide curve weight (default {_W.guide:g}; lowered by the final polish "
+           "unless given)")
+    A("--approximate", choices=DS.CHOICES["approximate"],
+      help="what stays close to the input: V_0 (curve: default for --curve, and for AGG with "
+           "a guide), the first strip (strip: default otherwise) or nothing (none)")
     # --no-flip-side switches a design file's flip-side off
     A("--flip-side", action=argparse.BooleanOptionalAction, default=None,
       help="build the first strip on the other side of V_0")
-    A("--width-start", type=float)
-    A("--width-end", type=float)
-    A("--tilt-start", type=float)
-    A("--tilt-end", type=float)
-    A("--propagation", choices=DS.CHOICES["propagation"])
-    A("--energy", choices=DS.CHOICES["energy"])
-    A("--optimizer", choices=DS.CHOICES["optimizer"])
+    A("--width-start", type=float,
+      help="first strip: triangle height factor at V_0's start (default 1: equilateral)")
+    A("--width-end", type=float,
+      help="first strip: triangle height factor at V_0's end (default 1)")
+    A("--tilt-start", type=float,
+      help="first strip: tilt of the triangles about V_0 at its start, degrees (default 0)")
+    A("--tilt-end", type=float, help="first strip: tilt at V_0's end, degrees (default 0)")
+    A("--propagation", choices=DS.CHOICES["propagation"],
+      help="new rows by the paper's rule (default) or by offsetting (baseline, paper Fig. 16)")
+    A("--energy", choices=DS.CHOICES["energy"],
+      help="GGG energy: osculating planes (default, Eq. 6) or Sauer's angles (baseline, Eq. 23)")
+    A("--optimizer", choices=DS.CHOICES["optimizer"],
+      help="step rule: auto (default: damped Gauss-Newton while growing, Levenberg-Marquardt "
+           "to polish), or gn or lm for every round")
     A("--config", help="JSON design file (keys: long flag names; flags override it)")
     A("--out", help="output web OBJ")
     A("--report", help="output report JSON")
-    A("--quiet", action="store_const", const=True, default=None)
+    A("--quiet", action="store_const", const=True, default=None,
+      help="no progress lines (warnings still go to stderr)")
     A("--json", action="store_true", help="print the report as one JSON line")
     return p
 
@@ -73,11 +97,15 @@ def _design_parser(sub):
 def _evaluate_parser(sub):
     p = sub.add_parser("evaluate", help="evaluate a web OBJ",
                        description="Report E_c, fairness and angle errors of a web.")
-    p.add_argument("web")
-    p.add_argument("--kind", type=str.upper, choices=DS.CHOICES["kind"])
-    p.add_argument("--cols", type=int)
-    p.add_argument("--diagonal", choices=DS.CHOICES["diagonal"], default="auto")
-    p.add_argument("--json", action="store_true")
+    p.add_argument("web", help="web OBJ")
+    p.add_argument("--kind", type=str.upper, choices=DS.CHOICES["kind"],
+                   help="web type (required unless the file's header names it)")
+    p.add_argument("--cols", type=int,
+                   help="row length of web files without a gridshell-web header")
+    p.add_argument("--diagonal", choices=DS.CHOICES["diagonal"], default="auto",
+                   help="diagonal the constraints are evaluated on: main (r,c)->(r+1,c+1), "
+                        "mirrored (r,c)->(r+1,c-1) or auto (default: the one with the lower E_c)")
+    p.add_argument("--json", action="store_true", help="print the report as one JSON line")
     return p
 
 
@@ -86,8 +114,9 @@ def _fabricate_parser(sub):
                        description="Unroll the slats of a web and write slats.csv, nodes.csv, "
                                    "slats.svg, slats.dxf and report.json into --out DIR.")
     A = p.add_argument
-    A("web")
-    A("--kind", type=str.upper, choices=DS.CHOICES["kind"])
+    A("web", help="web OBJ")
+    A("--kind", type=str.upper, choices=DS.CHOICES["kind"],
+      help="web type (required unless the file's header names it)")
     A("--cols", type=int, help="row length of web files without a gridshell-web header")
     A("--every", type=int, default=1, help="keep every k-th polyline of each family")
     A("--trim", help="keep index ranges, e.g. V:2:30,U:3:20,W:-5:5")
@@ -241,14 +270,19 @@ def cmd_evaluate(args) -> int:
     return 0
 
 
-def main(argv=None) -> int:
+def build_parser() -> argparse.ArgumentParser:
+    """The ``python -m solver`` parser with its three subcommands."""
     p = _Parser(prog="python -m solver",
                 description="Gridshell Webs solver: GGG, AGG and AAG webs by propagation.")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
     _design_parser(sub)
     _evaluate_parser(sub)
     _fabricate_parser(sub)
-    args = p.parse_args(argv)
+    return p
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
     try:
         if args.command == "design":
             return cmd_design(args)

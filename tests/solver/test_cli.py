@@ -668,3 +668,30 @@ def test_an_ignored_option_from_a_design_file_says_where_it_came_from(tmp_path):
     assert "--width-start is ignored with --web" in p.stderr and f"(set in {cfg})" in p.stderr
     p = solver("design", "--config", cfg, "--web", out, "--width-start", 0.9, "--out", tmp_path / "X.obj")
     assert "--width-start is ignored" in p.stderr and "set in" not in p.stderr, p.stderr
+
+
+def test_every_option_has_help_with_the_defaults_it_quotes():
+    """`python -m solver design --help` listed a dozen flags (the weights, the
+    first strip's width and tilt, the step rule) with no word on what they
+    do or what they default to."""
+    from solver import cli
+    from solver import design as DS
+    from solver.optimize import Weights
+
+    parser = cli.build_parser()
+    subs = next(a for a in parser._actions if a.dest == "command").choices
+    assert set(subs) == {"design", "evaluate", "fabricate"}
+    for name, sub in subs.items():
+        for action in sub._actions:
+            assert action.help, f"{name} {action.option_strings or action.dest} has no help text"
+    helps = {a.dest: a.help for a in subs["design"]._actions}
+    w = Weights()
+    assert f"default {w.fair:g}" in helps["lambda_fair"]
+    assert f"default {w.appro:g}" in helps["lambda_appro"]
+    assert f"default {w.guide:g}" in helps["lambda_guide"]
+    assert f"default {DS.DEFAULTS['iterations']}" in helps["iterations"]
+    assert f"default {DS.DEFAULTS['tolerance']:g}" in helps["tolerance"]
+    assert f"default {DS.DEFAULTS['sweeps']}" in helps["sweeps"]
+    assert DS.DEFAULTS["width-start"] == 1.0 and DS.DEFAULTS["tilt-start"] == 0.0
+    out = solver("design", "--help")
+    assert out.returncode == 0 and "λ_fair" in out.stdout and "degrees" in out.stdout
