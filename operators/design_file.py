@@ -122,7 +122,7 @@ class GRIDSHELL_OT_save_design(bpy.types.Operator, ExportHelper):
         except InputError as exc:  # atomic_write: one line naming the file
             self.report({"ERROR"}, str(exc))
             return {"CANCELLED"}
-        self.report({"INFO"}, f"saved the design to {self.filepath}")
+        self.report({"INFO"}, f"Saved the design to {self.filepath}")
         return {"FINISHED"}
 
 

@@ -114,7 +114,7 @@ def begin(op, context, event):
         gs = context.scene.gridshell
         iso = bool(gs.isometric)
         if iso and session.kind != "GGG":
-            op.report({"WARNING"}, f"isometric dragging is for GGG webs; '{obj.name}' is "
+            op.report({"WARNING"}, f"Isometric dragging is for GGG webs; '{obj.name}' is "
                                    f"{session.kind}: dragging with its full energy")
             iso = False
         tool = DL.DragTool(session, local_matrix(space.region_3d, obj),

@@ -53,7 +53,7 @@ class GRIDSHELL_OT_export_web(bpy.types.Operator, ExportHelper):
         except Exception as exc:  # noqa: BLE001
             self.report({"ERROR"}, error_line(exc))
             return {"CANCELLED"}
-        self.report({"INFO"}, f"wrote {obj.gridshell.kind} web {P.shape[0]} × {P.shape[1]} "
+        self.report({"INFO"}, f"Wrote {obj.gridshell.kind} web {P.shape[0]} × {P.shape[1]} "
                               f"to {self.filepath}")
         return {"FINISHED"}
 

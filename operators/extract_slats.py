@@ -44,8 +44,8 @@ class GRIDSHELL_OT_extract_slats(bpy.types.Operator):
                        description="Keep every k-th polyline of each family (kept families still "
                                    "meet at nodes)")
     width: FloatProperty(name="Width", default=0.0, min=0.0, soft_max=1.0, unit="LENGTH",
-                         description="Slat width in scene units (0: a quarter of the web's mean "
-                                     "edge length)")
+                         description="Slat width in scene units (0: a quarter of V_0's mean edge "
+                                     "length)")
     thickness: FloatProperty(name="Thickness", default=0.0, min=0.0, soft_max=0.1, unit="LENGTH",
                              description="Slat thickness in scene units (0: flat ribbons)")
 
@@ -83,7 +83,7 @@ class GRIDSHELL_OT_extract_slats(bpy.types.Operator):
             coll.objects.link(obj)
             made.append(f"{len(slats[fam])} {fam}")
         total = sum(s.length for f in W.FAMILIES for s in slats[f])
-        self.report({"INFO"}, f"extracted slats of '{web.name}' into '{coll.name}': "
+        self.report({"INFO"}, f"Extracted slats of '{web.name}' into '{coll.name}': "
                               f"{', '.join(made)}; total length {total:.3f}")
         if overlap:
             self.report({"WARNING"}, overlap)

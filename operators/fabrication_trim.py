@@ -61,13 +61,13 @@ class GRIDSHELL_OT_fabrication_trim(bpy.types.Operator):
         me = web.data
         m, n = web.gridshell.rows, web.gridshell.cols
         if len(me.vertices) != m * n:
-            self.report({"ERROR"}, f"web '{web.name}' has {len(me.vertices)} vertices, not "
+            self.report({"ERROR"}, f"Web '{web.name}' has {len(me.vertices)} vertices, not "
                                    f"rows × cols = {m} × {n}: its topology was edited")
             return {"CANCELLED"}
         sel = np.zeros(len(me.vertices), dtype=bool)
         me.vertices.foreach_get("select", sel)
         if sel.sum() < 2:
-            self.report({"ERROR"}, "select at least two web vertices spanning the part to keep")
+            self.report({"ERROR"}, "Select at least two web vertices spanning the part to keep")
             return {"CANCELLED"}
         pg.trim = trim_of_selection(sel, m, n)
         self.report({"INFO"}, f"'{web.name}': fabrication trim {pg.trim}")

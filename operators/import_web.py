@@ -69,7 +69,7 @@ class GRIDSHELL_OT_import_web(bpy.types.Operator, ImportHelper):
             self.report({"ERROR"}, error_line(exc))
             return {"CANCELLED"}
         webstate.evaluate_and_show(obj, None, time.perf_counter() - t0)
-        self.report({"INFO"}, f"imported {webstate.summary(obj)} from {self.filepath}")
+        self.report({"INFO"}, f"Imported {webstate.summary(obj)} from {self.filepath}")
         return {"FINISHED"}
 
 

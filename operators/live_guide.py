@@ -13,9 +13,11 @@ point. A change inside the interval is picked up by a one-shot timer. Writing
 the result updates the depsgraph again; the key is then unchanged, so the
 handler does nothing.
 
-The guide belongs to the web: its object is the one named in the web's
-design (``obj.gridshell.design["guide"]``), and the web's stored guide
-(``guide_points``, ``guide_column``) says which boundary column it steers.
+The guide belongs to the web: its object is the web's pointer
+(``obj.gridshell.guide_object``, which follows renames; webs built before the
+pointer existed name it in their design, ``design["guide"]``), and the web's
+stored guide (``guide_points``, ``guide_column``) says which boundary column
+it steers.
 """
 from __future__ import annotations
 
@@ -95,7 +97,8 @@ def fresh_guide(obj, session, depsgraph, angle: float = 0.0, rotation: float = 0
         gob = None  # Delete unlinks it from the scene; a pointer may keep it in bpy.data
     if gob is None:
         raise GuideMissing(f"the guide curve {repr(name) if name else ''} of web '{obj.name}' "
-                           "was deleted (or renamed)")
+                           + ("was deleted" if obj.gridshell.guide_linked
+                              else "was deleted (or renamed)"))
     G, _ = readers.read_curve(gob, depsgraph, "guide curve")
     Minv = np.linalg.inv(readers.world_matrix(obj))
     G = readers.to_world(G, Minv)

@@ -24,7 +24,7 @@ class GRIDSHELL_OT_polish(bpy.types.Operator):
     bl_options = {"REGISTER", "UNDO"}
 
     iterations: IntProperty(name="Iterations", default=ISO.POLISH_ITERATIONS, min=0, soft_max=500,
-                            description="LM iterations at most")
+                            description="Levenberg-Marquardt iterations at most")
     tolerance: FloatProperty(name="Tolerance", default=ISO.POLISH_TOLERANCE, min=0.0, precision=8,
                              step=0.0001, description="Stop when E_c is at most this")
 

@@ -37,19 +37,21 @@ def _is_curve(_self, obj):
 def _weight_props(prefix_doc=""):
     return {
         "lambda_fair": FloatProperty(
-            name="λ fair", default=DEFAULT_WEIGHTS["lambda_fair"], min=0.0, soft_max=1.0,
+            name="λ_fair", default=DEFAULT_WEIGHTS["lambda_fair"], min=0.0, soft_max=1.0,
             precision=6, step=0.001,
             description=f"{prefix_doc}Weight of the fairness energy (paper Eq. 8-9)"),
         "lambda_appro": FloatProperty(
-            name="λ appro", default=DEFAULT_WEIGHTS["lambda_appro"], min=0.0, soft_max=10.0,
+            name="λ_appro", default=DEFAULT_WEIGHTS["lambda_appro"], min=0.0, soft_max=10.0,
             precision=4,
-            description=f"{prefix_doc}Weight pulling the first strip to its input (Eq. 10). "
-                        "At the default 1 the final polish lowers it as the command line does"),
+            description=f"{prefix_doc}Weight pulling V_0 (web built from a curve) or the first "
+                        "strip (built from a strip or web) to its input (paper Eq. 10). Left at "
+                        "1, the final polish lowers it x0.1 per round, at most 3 times, while "
+                        "E_c is above the tolerance, as the command line does"),
         "lambda_guide": FloatProperty(
-            name="λ guide", default=DEFAULT_WEIGHTS["lambda_guide"], min=0.0, soft_max=10.0,
+            name="λ_guide", default=DEFAULT_WEIGHTS["lambda_guide"], min=0.0, soft_max=10.0,
             precision=4,
-            description=f"{prefix_doc}Weight of the guide curve (Eq. 17-18). "
-                        "At the default 0.1 the final polish lowers it as the command line does"),
+            description=f"{prefix_doc}Weight of the guide curve (paper Eq. 17-18). Left at 0.1, "
+                        "the final polish lowers it like λ_appro"),
     }
 
 
@@ -63,7 +65,7 @@ class GridshellSettings(bpy.types.PropertyGroup):
                                        "transform applied). Empty: the active object")
     curve2: PointerProperty(name="Second Curve", type=bpy.types.Object, poll=_is_curve,
                             description="Optional second curve V_1 (the first strip is V_0, V_1)")
-    guide: PointerProperty(name="Guide", type=bpy.types.Object, poll=_is_curve,
+    guide: PointerProperty(name="Guide Curve", type=bpy.types.Object, poll=_is_curve,
                            description="Optional guide curve steering a boundary column (GGG, AGG)")
     cols: IntProperty(name="Columns", default=36, min=4, soft_max=400,
                       description="Vertices per row: the curve is resampled by arc length to this")
@@ -72,7 +74,8 @@ class GridshellSettings(bpy.types.PropertyGroup):
     iterations: IntProperty(name="Iterations", default=20, min=0, soft_max=1000,
                             description="Solver iterations per optimization round (0: propagate only)")
     tolerance: FloatProperty(name="Tolerance", default=1e-5, min=0.0, precision=8, step=0.0001,
-                             description="Stop optimizing when E_c is at most this")
+                             description="Stop optimizing when E_c is at most this (0: run every "
+                                         "iteration)")
     lambda_fair: _weight_props()["lambda_fair"]
     lambda_appro: _weight_props()["lambda_appro"]
     lambda_guide: _weight_props()["lambda_guide"]
@@ -95,12 +98,14 @@ class GridshellSettings(bpy.types.PropertyGroup):
                                         "lengths and their dot product (paper Eq. 24) instead "
                                         "of the web energy; Polish afterwards")
     live_guide: BoolProperty(name="Live Guide", default=False,
-                             description="Re-solve the active web automatically (throttled) "
-                                         "after each edit of its guide curve")
+                             description="After each edit of the active web's guide curve, "
+                                         "optimize the web briefly (at most 10 iterations per "
+                                         "round, throttled); the Reset point stays")
     guide_angle: FloatProperty(name="Guide Angle", default=0.0, min=-89.0, max=89.0,
-                               description="Alignment of the guide's first edge from the "
-                                           "normal towards V_0's tangent, degrees (paper §3.2); "
-                                           "0 and rotation 0: the guide as drawn")
+                               description="Angle of the guide's first edge from V_0's "
+                                           "principal normal (AGG) or binormal (GGG) towards "
+                                           "V_0's tangent, degrees (paper §3.2); with Guide "
+                                           "Rotation also 0: the guide as drawn")
     guide_rotation: FloatProperty(name="Guide Rotation", default=0.0, min=-180.0, max=180.0,
                                   description="Rotation of the guide about its first edge, "
                                               "degrees (paper §3.2)")
@@ -126,17 +131,20 @@ class GridshellWeb(bpy.types.PropertyGroup):
     # solver settings used by Propagate / Optimize / Re-solve
     iterations: IntProperty(name="Iterations", default=20, min=0, soft_max=1000,
                             description="Solver iterations per optimization round")
-    tolerance: FloatProperty(name="Tolerance", default=1e-5, min=0.0, precision=8, step=0.0001)
+    tolerance: FloatProperty(name="Tolerance", default=1e-5, min=0.0, precision=8, step=0.0001,
+                             description="Propagate and Optimize stop when E_c is at most this "
+                                         "(0: run every iteration)")
     lambda_fair: _weight_props("This web: ")["lambda_fair"]
     lambda_appro: _weight_props("This web: ")["lambda_appro"]
     lambda_guide: _weight_props("This web: ")["lambda_guide"]
     # results (positions only: the solver's evaluate of the mesh)
     E_c: FloatProperty(name="E_c", default=0.0, precision=10,
-                       description="Web energy E_c of the mesh (paper Eq. 1)")
+                       description="Web energy E_c of the mesh: E_ggg, E_agg or E_aag "
+                                   "(paper Eq. 6-7), unit-free")
     converged: BoolProperty(name="Converged", default=False,
                             description="E_c is at most the tolerance")
     fairness: FloatProperty(name="Fairness", default=0.0, precision=10,
-                            description="E_fair per vertex (unweighted)")
+                            description="E_fair per vertex (unweighted, scene units²)")
     angle_max: FloatVectorProperty(name="Max Angle Error", size=3, default=(0.0, 0.0, 0.0),
                                    description="Largest angle error per family V, U, W, degrees")
     angle_mean: FloatVectorProperty(name="Mean Angle Error", size=3, default=(0.0, 0.0, 0.0),
@@ -145,7 +153,8 @@ class GridshellWeb(bpy.types.PropertyGroup):
     seconds: FloatProperty(name="Time", default=0.0, precision=3, unit="TIME_ABSOLUTE",
                            description="Seconds the last operation took")
     status: StringProperty(name="Status", description="How the last optimization stopped")
-    warning: StringProperty(name="Warning", description="Precondition the input breaks, if any")
+    warning: StringProperty(name="Warning", description="The web's warnings, one per line (input, growth "
+                                       "stopped, self-intersections, precision, guide)")
     # what the panel's buttons pass to the operators (kept with the web)
     add_rows: IntProperty(name="Rows", default=1, min=1, soft_max=100,
                           description="Rows Propagate adds")
@@ -154,8 +163,8 @@ class GridshellWeb(bpy.types.PropertyGroup):
     slat_every: IntProperty(name="Every", default=1, min=1, soft_max=10,
                             description="Keep every k-th polyline of each family as a slat")
     slat_width: FloatProperty(name="Width", default=0.0, min=0.0, soft_max=1.0, unit="LENGTH",
-                              description="Slat width in scene units (0: a quarter of the mean "
-                                          "edge length)")
+                              description="Slat width in scene units (0: a quarter of V_0's "
+                                          "mean edge length)")
     slat_thickness: FloatProperty(name="Thickness", default=0.0, min=0.0, soft_max=0.1,
                                   unit="LENGTH",
                                   description="Slat thickness (scene units); 0: flat ribbons")

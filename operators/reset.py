@@ -12,7 +12,7 @@ from .runner import error_line
 
 
 class GRIDSHELL_OT_reset(bpy.types.Operator):
-    """Restore the active web to its state after the last Build Web or Re-solve (rows included)"""
+    """Restore the active web to its state after the last Build Web, Re-solve or Import Web OBJ (rows included)"""
 
     bl_idname = "gridshell.reset"
     bl_label = "Reset"
@@ -34,5 +34,5 @@ class GRIDSHELL_OT_reset(bpy.types.Operator):
         webstate.store(obj, session, reset=False)
         webstate.evaluate_and_show(obj, None, time.perf_counter() - t0)
         obj.gridshell.status = "reset"
-        self.report({"INFO"}, "reset " + webstate.summary(obj))
+        self.report({"INFO"}, "Reset " + webstate.summary(obj))
         return {"FINISHED"}

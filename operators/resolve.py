@@ -36,7 +36,7 @@ def make_resolve_job(context):
 
 
 class GRIDSHELL_OT_resolve(SolverOperator, bpy.types.Operator):
-    """Optimize the whole active web again with its current weights (up to its iterations, until the energy stalls) and make the result the Reset point"""
+    """Optimize the whole active web again with its current weights (up to its iterations, until the energy stalls), re-reading its guide curve with Guide Angle and Rotation, and make the result the Reset point"""
 
     bl_idname = "gridshell.resolve"
     bl_label = "Re-solve"

@@ -199,7 +199,7 @@ def modal_event(op, context, event):
             job.show()
             _cleanup(op, context)
             job.finish_cb(context, job)
-            op.report({"WARNING"}, "stopped: " + job.finish_message)
+            op.report({"WARNING"}, "Stopped: " + job.finish_message)
             return {"FINISHED"}
         if event.type == "TIMER":
             done = job.advance()

@@ -76,7 +76,7 @@ class GRIDSHELL_PT_web(GridshellPanel, bpy.types.Panel):
         space = getattr(context, "space_data", None)
         shading = getattr(space, "shading", None)
         if shading is not None and shading.type == "SOLID":
-            layout.prop(shading, "color_type", text="Colour")
+            layout.prop(shading, "color_type", text="Color")
 
 
 class GRIDSHELL_PT_slats(GridshellPanel, bpy.types.Panel):

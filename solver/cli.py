@@ -118,7 +118,8 @@ def _fabricate_parser(sub):
     A("--kind", type=str.upper, choices=DS.CHOICES["kind"],
       help="web type (required unless the file's header names it)")
     A("--cols", type=int, help="row length of web files without a gridshell-web header")
-    A("--every", type=int, default=1, help="keep every k-th polyline of each family")
+    A("--every", type=int, default=1, metavar="K",
+      help="keep every k-th polyline of each family (default 1)")
     A("--trim", help="keep index ranges, e.g. V:2:30,U:3:20,W:-5:5")
     A("--width", type=float, help="slat width, scene units (default: a quarter of the slat spacing)")
     A("--thickness", type=float, help="slat thickness, scene units (default: width / 10)")
@@ -126,7 +127,7 @@ def _fabricate_parser(sub):
     A("--unit-scale", type=float, default=1.0, help="metres per scene unit for the cut files (default 1)")
     A("--shift", type=str.upper, choices=("V", "U", "W"),
       help="shift this family by half a node spacing in the node schedule (paper §1)")
-    A("--out", help="output directory")
+    A("--out", metavar="DIR", help="output directory (required)")
     A("--json", action="store_true", help="print a summary as one JSON line")
     return p
 
@@ -262,11 +263,13 @@ def cmd_evaluate(args) -> int:
     else:
         a = ev.angle_deg
         print(f"{ev.kind} web {ev.rows} x {ev.cols}, W on the {ev.diagonal} diagonal")
-        print(f"E_c               {ev.E_c:.6g}")
-        print(f"E_fair per vertex {ev.E_fair_per_vertex:.6g}")
-        print(f"bbd               {ev.bbd:.6g}")
+        print(f"{'E_c':19s}{ev.E_c:.6g}")
+        if ev.E_c_other_diagonal is not None:
+            print(f"{'E_c other diagonal':19s}{ev.E_c_other_diagonal:.6g}")
+        print(f"{'E_fair per vertex':19s}{ev.E_fair_per_vertex:.6g}")
+        print(f"{'bbd':19s}{ev.bbd:.6g}")
         for f in ("V", "U", "W"):
-            print(f"angle error {f}     max {a[f]['max']:.4g} deg, mean {a[f]['mean']:.4g} deg")
+            print(f"{'angle error ' + f:19s}max {a[f]['max']:.4g} deg, mean {a[f]['mean']:.4g} deg")
     return 0
 
 

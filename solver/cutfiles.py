@@ -34,6 +34,9 @@ def _g(x):
 
 
 def slats_csv(fab):
+    """slats.csv: one line per slat under :data:`SLATS_HEADER`; length, width
+    and deviation in scene units, stress in MPa (empty without a material),
+    pass true/false (empty without a material)."""
     rows = [SLATS_HEADER]
     for s in fab.slats:
         stress = "" if s.stress_MPa is None else _g(s.stress_MPa)
@@ -43,6 +46,10 @@ def slats_csv(fab):
 
 
 def nodes_csv(fab, P):
+    """nodes.csv: one line per node under :data:`NODES_HEADER`; the crossing
+    slats, their stations (scene units) and crossing angles (degrees) as
+    ';'-separated lists, the node's row, column and position ``P`` (m, n, 3)
+    in scene units, and the shifted stations of a half-spacing shift."""
     X = np.asarray(P, float)
     rows = [NODES_HEADER]
     for nd in fab.nodes:
@@ -54,6 +61,8 @@ def nodes_csv(fab, P):
 
 
 def report_json(fab):
+    """report.json: the fabrication report (:meth:`Fabrication.report`) as
+    indented JSON, non-finite numbers as null."""
     def clean(x):
         if isinstance(x, dict):
             return {k: clean(v) for k, v in x.items()}
@@ -91,6 +100,8 @@ def layout(fab):
 
 
 def slats_svg(fab):
+    """slats.svg: the cut sheet laid out as :func:`layout` places it, in mm
+    (see the module docstring)."""
     items, (Wd, H) = layout(fab)
     mm = fab.unit_scale * 1000.0
     fs = max(3.0, min(12.0, 0.4 * max(5.0, fab.width * mm)))
@@ -113,6 +124,8 @@ def slats_svg(fab):
 
 
 def slats_dxf(fab):
+    """slats.dxf: the same cut sheet as AutoCAD R12 ASCII, in mm (see the
+    module docstring)."""
     items, _ = layout(fab)
     mm = fab.unit_scale * 1000.0
     h = max(2.5, min(10.0, 0.4 * max(5.0, fab.width * mm)))

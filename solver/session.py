@@ -311,9 +311,11 @@ class WebSession:
         :meth:`_snapshot`) and say so in ``self.stopped``."""
         m = self.shape[0]
         self.P, self.aux, self.appro_ids = clean
+        steer = ("adjust the guide curve (its angle and rotation)" if self.guide is not None
+                 else "steer with a guide curve")
         self.stopped = (f"growth stopped: at {m} rows {fault}; kept the {self.shape[0]} rows of "
-                        "the last clean check. Change the first strip (side, width, tilt), "
-                        "steer with a guide curve or grow fewer rows")
+                        f"the last clean check. Change the first strip (side, width, tilt), "
+                        f"{steer} or grow fewer rows")
         self.status = "growth stopped"
 
     def grow(self, rows: int):

@@ -148,7 +148,7 @@ def first_strip(curve, kind, flip_side=False, width_start=1.0, width_end=1.0,
         (the ruling of the discrete rectifying developable; for a geodesic
         V_0 these planes are the surface's tangent planes, so R_c is the
         direction conjugate to V_0), at the equilateral height (√3/2)|e| w_c
-        measured along d_c (paper Eq. 21), then tilted like d. This makes the
+        measured along d_c (as in paper Eq. 21), then tilted like d. This makes the
         half vertex stars of V_0 planar, as the A-net construction of AAG
         propagation (:func:`solver.propagate.propagate_row`) does for every
         later row, and from a ``"binormal"`` strip of a twisted curve
@@ -257,7 +257,7 @@ def _ruling_offsets(X, B, mid, T, L, d, offset):
     den = np.where(sn > RULING_PLANES_EPS, sn * sn, 1.0)
     f = mid + ((r1 - g * r2) / den)[:, None] * A + ((r2 - g * r1) / den)[:, None] * Bn
     cos = _dot(ell, d)
-    height = np.linalg.norm(offset, axis=1)       # (√3/2)|e| w along d (Eq. 21)
+    height = np.linalg.norm(offset, axis=1)       # (√3/2)|e| w along d (as in Eq. 21)
     ruled = f - mid + (height / np.where(cos > 0, cos, 1.0))[:, None] * ell
     bad = ((sn <= RULING_PLANES_EPS) | (cos < RULING_MIN_COS)
            | (np.linalg.norm(f - mid, axis=1) > L))

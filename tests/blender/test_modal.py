@@ -82,7 +82,7 @@ def test_esc_stops_and_keeps_the_last_good_state(one_step_per_event):
     rows = web.gridshell.rows
     assert 7 <= rows < 11
     check_consistent(web, rows)
-    assert op.reports[-1][0] == "WARNING" and "stopped" in op.reports[-1][1]
+    assert op.reports[-1][0] == "WARNING" and op.reports[-1][1].startswith("Stopped: ")
 
 
 def test_other_events_pass_through_and_undo_is_blocked(one_step_per_event):

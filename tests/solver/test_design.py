@@ -607,3 +607,15 @@ def test_single_precision_far_from_the_origin_costs_angle_accuracy():
         ev = EN.evaluate(Q, "GGG")
         worst[off] = max(ev.angle_deg[f]["max"] for f in "VUW")
     assert worst[0.0] < 0.1 and 0.3 < worst[100.0] < 1.2 and 5 < worst[1000.0] < 20, worst
+
+
+def test_growth_stopped_message_fits_the_design():
+    """With a guide the stop message used to advise 'steer with a guide
+    curve'; it now says to adjust the guide given (the AGG strip held as
+    built folds within 6 rows: a quick stop)."""
+    d = {"kind": "AGG", "curve": ref("curve5.obj"), "guide": ref("guideCurve.obj"),
+         "rows": 12, "approximate": "strip"}
+    s, rep = DS.run(d)
+    assert rep["stopped"] and rep["rows"] < 12
+    assert "adjust the guide curve" in rep["stopped"]
+    assert "steer with a guide curve" not in rep["stopped"]
