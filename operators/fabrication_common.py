@@ -53,9 +53,11 @@ class FabricationOverrides:
                              unit="LENGTH", options={"SKIP_SAVE"},
                              description="Slat thickness, scene units (default: the web's setting)")
     material: StringProperty(name="Material", default="", options={"SKIP_SAVE"},
-                             description="E_GPa,sigma_MPa, e.g. 11,24 (default: the web's setting)")
+                             description="Young's modulus (GPa) and allowable stress (MPa), e.g. "
+                                         "11,24 (default: the web's setting)")
     trim: StringProperty(name="Trim", default="", options={"SKIP_SAVE"},
-                         description="e.g. V:2:30,U:3:20,W:-5:5 (default: the web's setting)")
+                         description="Index ranges to keep, e.g. V:2:30,U:3:20,W:-5:5 (default: "
+                                     "the web's setting)")
     shift: EnumProperty(name="Shift", items=OVERRIDE_SHIFT_ITEMS, default="NONE",
                         options={"SKIP_SAVE"},
                         description="Family shifted by half a node spacing (default: the web's setting)")

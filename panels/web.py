@@ -29,7 +29,8 @@ class GRIDSHELL_PT_web(GridshellPanel, bpy.types.Panel):
         layout = self.layout
         box = layout.box()
         box.label(text=f"{obj.name}", icon="OUTLINER_OB_MESH")
-        box.label(text=f"{pg.kind} web, {pg.rows} × {pg.cols} vertices, {pg.faces.lower()}")
+        box.label(text=f"{pg.kind} web, {pg.rows} × {pg.cols} vertices, "
+                        f"{'quads' if pg.faces == 'QUADS' else 'triangles'}")
         if len(obj.data.vertices) != pg.rows * pg.cols:
             col = box.column()
             col.alert = True
@@ -38,9 +39,9 @@ class GRIDSHELL_PT_web(GridshellPanel, bpy.types.Panel):
                          icon="ERROR")
         row = box.row()
         row.label(text=f"E_c {pg.E_c:.3g}")
-        row.label(text="converged" if pg.converged else "not converged",
+        row.label(text="Converged" if pg.converged else "Not converged",
                   icon="CHECKMARK" if pg.converged else "X")
-        box.label(text=f"Fairness {pg.fairness:.3g} per vertex")
+        box.label(text=f"Fairness {pg.fairness:.3g} per vertex (units²)")
         types = TYPES[pg.kind]
         for i, fam in enumerate("VUW"):
             box.label(text=f"{fam} ({types[i]}): max {pg.angle_max[i]:.3g}°, "

@@ -111,7 +111,7 @@ def _evaluate_parser(sub):
 
 def _fabricate_parser(sub):
     p = sub.add_parser("fabricate", help="flat slats, node schedule and cut files of a web",
-                       description="Unroll the slats of a web and write slats.csv, nodes.csv, "
+                       description="Develop the slats of a web and write slats.csv, nodes.csv, "
                                    "slats.svg, slats.dxf and report.json into --out DIR.")
     A = p.add_argument
     A("web", help="web OBJ")

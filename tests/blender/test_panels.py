@@ -54,7 +54,7 @@ def test_active_web_panel_shows_the_results():
     pg = web.gridshell
     assert "AGG web, 6 × 14 vertices" in text
     assert f"E_c {pg.E_c:.3g}" in text
-    assert ("converged" if pg.converged else "not converged") in text
+    assert ("Converged" if pg.converged else "Not converged") in text
     assert f"V (A): max {pg.angle_max[0]:.3g}°" in text and "U (G)" in text and "W (G)" in text
     assert f"Fairness {pg.fairness:.3g}" in text
     assert " s, " in text and "iterations" in text
