@@ -15,7 +15,7 @@ with ``e- = unit(p_i - p_prev)`` and ``e+ = unit(p_next - p_i)`` along F. Every
 edge or chord is divided by its current length (so E_c is unit-free) and the
 Jacobians differentiate that division exactly. All terms have weight 1, the A/G
 terms included (the paper's code weights them 0.01, which stops AAG at the
-paper's accuracy; see ``shared/notes/growth-stability.md``).
+paper's accuracy: AAG webs from curve5 do not get below 1e-5 so).
 
 Boundary vertices carry no auxiliaries and no E_c residual (paper Fig. 3c).
 The stencil of an interior vertex is 7 vertices, in this local order:
@@ -478,7 +478,7 @@ def evaluate(P, kind: str, diagonal: str = "main") -> Evaluation:
     (W = (r,c)->(r+1,c-1); evaluated by reversing every row), or ``"auto"``:
     evaluate both and report the one with the lower E_c, with the other's E_c
     in ``E_c_other_diagonal`` (positive test of which diagonal the constraints hold
-    on; the triangulation says nothing about it, reference-spec P3).
+    on; the triangulation says nothing about it, and the paper's code mixes both).
     The auxiliaries are minimized per vertex with positions fixed, so E_c
     depends on positions only.
     """

@@ -2,7 +2,7 @@
 
 A guide curve G steers the boundary column of the web through one end of
 V_0. It must start at that end; :func:`align_guide` moves and rotates it
-there as the paper describes (reference-spec §4, ``TransRotateAGG``):
+there as the paper describes (§3.2; its code's ``TransRotateAGG``):
 its first edge is turned into the plane spanned by V_0's tangent t and
 principal normal N at that end (the tangent plane when V_0 is asymptotic,
 AGG), at ``angle`` degrees from N towards t (inward); then it is rotated about

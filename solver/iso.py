@@ -11,7 +11,7 @@ they had when the drag started,
     rd  = (v0 - v2) . (v1 - v3) - D,
 
 with L02, L13 and D captured *per face* (the paper's code uses face 0's D for
-every face, reference-spec P10). No auxiliary variables are needed. Residuals
+every face, a slip). No auxiliary variables are needed. Residuals
 are measured in the web's reference length L, like the rest of the solver, so
 they are unit-free and carry weight ``w_iso`` as E_c carries 1:
 

@@ -22,7 +22,7 @@ Step rules (``rule``):
   stiffness, step scaled by 0.75 and bounded, no acceptance test: what the
   paper's code does, and what keeps growth stable (a textbook LM's rejected
   steps raise its damping above the fairness stiffness, freezing the modes
-  only fairness controls; ``shared/notes/growth-stability.md``).
+  only fairness controls, and growth from curve5 diverges).
 * ``"lm"``: Levenberg-Marquardt with Madsen-Nielsen gain-ratio damping,
   accepting only steps that lower the total energy: for polishing finished webs.
   The damping is scaled per position dof (Marquardt, largest diagonal of
@@ -622,7 +622,7 @@ class Solver:
         Madsen-Nielsen updates below the cap; a step rejected at the cap is
         taken anyway (bounded by ``max_step``, as the growth rule does), so
         rejections cannot push the damping above the fairness stiffness and
-        freeze the modes only fairness controls (growth-stability.md)."""
+        freeze the modes only fairness controls."""
         cap = self.mu_pos
         if self.mu is None:
             self.mu = cap

@@ -98,7 +98,7 @@ def _fill_invalid(X, ok):
 def _fill_ends(q, v, s, lo, hi):
     """Extrapolate the columns of q outside lo..hi in place (q (n, 3)).
 
-    The reference code's "smoothCrossing" (reference-spec §2.1): each end
+    The paper's published code's "smoothCrossing": each end
     vertex is the average of its U extrapolation 2 v_c - s_c and its V
     extrapolation along the new row (2 q_{c-1} - q_{c-2} on the right,
     2 q_{c+1} - q_{c+2} on the left). The right end is filled first, then the
@@ -129,7 +129,7 @@ def _clip_step(step, h):
 
 def _chord_normals(v, s):
     """Vertex normals of V_{k-1} from the incoming U edge and the V chord
-    (reference code, reference-spec §2.1):
+    (as the paper's published code estimates them):
     n_c = unit((v_c - s_c) × (v_{c+1} - v_{c-1})) for c = 1..n-2.
     Returns (n, 3); rows 0 and n-1 copy their neighbours; degenerate rows take
     the nearest valid one."""
@@ -525,7 +525,7 @@ def append_row(P, kind, reverse=False, **kwargs):
 
 
 def propagation_error(P, kind, row=-2):
-    """E_c (issue #2 definition, :func:`solver.energy.evaluate`) summed over
+    """E_c (as :func:`solver.energy.evaluate` defines it) summed over
     the interior vertices of one row of the web P (m, n, 3), m >= 3.
 
     The default row -2 is V_{k-1} when P ends with a freshly propagated row

@@ -143,7 +143,7 @@ def first_strip(curve, kind, flip_side=False, width_start=1.0, width_end=1.0,
     placement : {"binormal", "ruling"}, keyword only
         GGG and AAG only. ``"binormal"`` (default): the paper's text (§3.1, and
         §3.3 for AAG), described below. ``"ruling"``: the paper's *code* for
-        AAG (``AAGPlanIntersect``, reference-spec §2.3): the apex lies on the
+        AAG (its ``AAGPlanIntersect``): the apex lies on the
         line R_c where the rectifying planes of V_0 at p_{c-1} and p_c meet
         (the ruling of the discrete rectifying developable; for a geodesic
         V_0 these planes are the surface's tangent planes, so R_c is the
