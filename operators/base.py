@@ -19,16 +19,21 @@ def poll_active_web(cls, context) -> bool:
     if context.mode != "OBJECT":
         cls.poll_message_set("Switch to Object Mode")
         return False
-    if obj.name in runner.RUNNING:
+    linked = webstate.linked_from(obj)
+    if linked:
+        cls.poll_message_set(f"The web is linked from {linked}: make it local to work on it")
+        return False
+    if runner.is_running(obj):
         cls.poll_message_set("The solver is working on this web (Esc stops it)")
         return False
     return True
 
 
 def restore_start(context, job) -> None:
-    """Fail callback of jobs on an existing web: show the web as it was."""
+    """Fail callback of jobs on an existing web: show the web as it was
+    (not while the web is in Edit Mode, whose exit rewrites the mesh)."""
     obj = job.obj()
-    if obj is not None:
+    if obj is not None and obj.mode == "OBJECT":
         webmesh.show_web(obj.data, job.P0, obj.gridshell.faces)
 
 

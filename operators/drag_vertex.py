@@ -125,12 +125,13 @@ def begin(op, context, event):
         return _fail(op, "Drag Web Vertex: " + error_line(exc))
     op._tool = tool
     op._obj_name = obj.name
+    op._obj_key = runner.object_key(obj)
     op._co0 = read_co32(obj.data)
     op._E_c0 = float(obj.gridshell.E_c)
     op._t0 = time.perf_counter()
     op._oneshot = False
     op._moves = 0
-    runner.RUNNING.add(obj.name)
+    runner.RUNNING.add(op._obj_key)
     if event is not None and event.type == "LEFTMOUSE" and event.value == "PRESS":
         op._oneshot = True  # the tool: this click picks (or pins)
         return modal(op, context, event)
@@ -139,15 +140,23 @@ def begin(op, context, event):
 
 
 def _end(op, context):
-    runner.RUNNING.discard(op._obj_name)
+    runner.RUNNING.discard(op._obj_key)
     _status(context, None)
     _redraw(context)
+
+
+def _web(op):
+    """The dragged web, found by its key (a rename mid-drag is followed)."""
+    obj = runner.find_object(op._obj_key, op._obj_name)
+    if obj is not None:
+        op._obj_name = obj.name
+    return obj
 
 
 def _restore(op, context) -> bool:
     """Write the press-time coordinates back; False when the mesh no longer
     has the web's vertex count (edited during the drag) and so cannot take them."""
-    obj = bpy.data.objects.get(op._obj_name)
+    obj = _web(op)
     if obj is not None and len(obj.data.vertices) * 3 == op._co0.size:
         write_co32(obj.data, op._co0)
         return True
@@ -158,7 +167,7 @@ def modal(op, context, event):
     tool: DL.DragTool = op._tool
     mouse = (event.mouse_region_x, event.mouse_region_y)
     try:
-        obj = bpy.data.objects.get(op._obj_name)
+        obj = _web(op)
         if obj is None:
             raise DR.InputError(f"the web '{op._obj_name}' was deleted during the drag")
         action = tool.handle(event.type, event.value, mouse, shift=bool(getattr(event, "shift", False)),
@@ -318,7 +327,7 @@ class GRIDSHELL_OT_drag_vertex(bpy.types.Operator):
             cls.poll_message_set("Switch to Object Mode")
             return False
         obj = getattr(context, "active_object", None)
-        if obj is not None and obj.name in runner.RUNNING:
+        if runner.is_running(obj):
             cls.poll_message_set("The solver is working on this web")
             return False
         return True

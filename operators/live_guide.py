@@ -42,6 +42,9 @@ BUDGET = 0.15
 ITERATIONS = 10
 #: Follow-up rounds (timers) while a live re-solve has not settled.
 MAX_ROUNDS = 6
+#: How far (times V_0's size) the guide drawn as is may start from V_0's end
+#: (the solved web holds V_0's end near, not exactly at, the guide's start).
+GUIDE_START_TOL = 1e-2
 
 #: Warning prefixes this module writes into ``obj.gridshell.warning``.
 _OWN_WARNINGS = ("guide binormals", "Live Guide:")
@@ -106,9 +109,20 @@ def fresh_guide(obj, session, depsgraph, angle: float = 0.0, rotation: float = 0
     CV.check_no_inflection(G, name=f"guide curve '{gob.name}'",
                            reason="a guide curve must be free of inflections (paper §3.2)")
     col = int(session.guide.column)
+    V0 = session.P[0]
     if angle or rotation:
-        V0 = session.P[0]
         G = GD.align_guide(G - G[0] + V0[col], V0, session.kind, float(angle), float(rotation))
+    else:
+        # as drawn, the guide must start at V_0's end; after the web object was
+        # moved (or its transform applied) it no longer does, and a solve pulled
+        # V_0's end metres towards it
+        size = float(np.linalg.norm(V0.max(axis=0) - V0.min(axis=0)))
+        d = float(np.linalg.norm(G[0] - V0[col]))
+        if d > GUIDE_START_TOL * size:
+            raise InputError(
+                f"the guide curve '{gob.name}' starts {d:.4g} from the end of V_0 of web "
+                f"'{obj.name}' (the web or the guide was moved): move the guide's first point "
+                "back onto V_0's end, or align it with Guide Angle or Guide Rotation")
     return OPT.Guide(G, col)
 
 
@@ -189,7 +203,7 @@ def live_update(scene, view_layer, depsgraph, now: float | None = None, state: L
         return "no_web", ""
     if not has_guide(obj):
         return "no_guide", ""
-    if obj.mode != "OBJECT" or obj.name in runner.RUNNING:
+    if obj.mode != "OBJECT" or runner.is_running(obj):
         return "busy", ""
     key = guide_key(obj, scene)
     resume = state.more.get(obj.name, 0) > 0

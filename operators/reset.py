@@ -30,7 +30,11 @@ class GRIDSHELL_OT_reset(bpy.types.Operator):
         except Exception as exc:  # noqa: BLE001
             self.report({"ERROR"}, error_line(exc))
             return {"CANCELLED"}
-        webmesh.write_geometry(obj.data, session.P, obj.gridshell.faces)
+        m, n = session.shape
+        if webmesh.has_grid(obj.data, m, n, obj.gridshell.faces):
+            webmesh.write_coords(obj.data, session.P)  # the user's data stays as it is
+        else:  # another size, or a topology edit to repair
+            webmesh.write_geometry(obj.data, session.P, obj.gridshell.faces)
         webstate.store(obj, session, reset=False)
         webstate.evaluate_and_show(obj, None, time.perf_counter() - t0)
         obj.gridshell.status = "reset"

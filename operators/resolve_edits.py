@@ -63,7 +63,7 @@ class GRIDSHELL_OT_resolve_edits(bpy.types.Operator):
         if context.mode not in ("OBJECT", "EDIT_MESH"):
             cls.poll_message_set("Switch to Object Mode or Edit Mode")
             return False
-        if obj.name in runner.RUNNING:
+        if runner.is_running(obj):
             cls.poll_message_set("The solver is working on this web")
             return False
         return True

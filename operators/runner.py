@@ -27,8 +27,8 @@ import bpy
 from ..solver.errors import InputError
 from . import webmesh
 
-#: Names of the web objects a modal job is working on (their operators' polls
-#: refuse a second job on the same web).
+#: Keys (:func:`object_key`) of the web objects a modal job or a drag is
+#: working on (their operators' polls refuse a second job on the same web).
 RUNNING = set()
 
 #: Seconds of solver work per timer event (the UI stays responsive).
@@ -36,11 +36,34 @@ STEP_BUDGET = 0.08
 TIMER_INTERVAL = 0.02
 
 
+def object_key(obj):
+    """What identifies ``obj`` while Blender runs: its session_uid, which a
+    rename keeps and no other object shares (a name can change mid-job, or
+    belong to a linked object too)."""
+    return int(obj.session_uid)
+
+
+def find_object(key, name=None):
+    """The object with :func:`object_key` ``key``, or None (deleted)."""
+    if name is not None:  # the usual case, without a scan
+        obj = bpy.data.objects.get(name)
+        if obj is not None and obj.session_uid == key and obj.library is None:
+            return obj
+    for obj in bpy.data.objects:
+        if obj.session_uid == key:
+            return obj
+    return None
+
+
+def is_running(obj) -> bool:
+    return obj is not None and object_key(obj) in RUNNING
+
+
 class Job:
     """One piece of long work on a web object.
 
-    obj_name: the web object (looked up again at every step: Python
-    references go stale across undo); session: the WebSession; steps: a
+    obj_name: the web object (looked up again at every step by its
+    :func:`object_key`: Python references go stale across undo); session: the WebSession; steps: a
     generator yielding ("row", m), ("iteration", record) or a record dict;
     total: expected number of units (rows for growth, iterations otherwise);
     unit: "row" or "iteration"; finish(context, job): writes the final state
@@ -69,6 +92,8 @@ class Job:
         #: when the job ended short of what was asked (growth stopped)
         self.finish_level = "INFO"
         self.P0 = session.P.copy()  # the web before the job (restored on failure)
+        obj = bpy.data.objects.get(obj_name)
+        self.key = object_key(obj) if obj is not None else None
 
     # -------------------------------------------------------------- stepping
     def _count(self, item):
@@ -126,7 +151,13 @@ class Job:
 
     # -------------------------------------------------------------- showing
     def obj(self):
-        return bpy.data.objects.get(self.obj_name)
+        """The web object (found by its key, so a rename mid-job is followed)."""
+        if self.key is None:
+            return None
+        obj = find_object(self.key, self.obj_name)
+        if obj is not None:
+            self.obj_name = obj.name
+        return obj
 
     def show(self) -> None:
         """Write the session's current positions into the web mesh."""
@@ -134,6 +165,12 @@ class Job:
         if obj is None:
             raise InputError(f"the web '{self.obj_name}' was deleted while the solver ran")
         webmesh.show_web(obj.data, self.session.P, self.faces)
+
+    def paused(self) -> bool:
+        """The web is in Edit Mode: its mesh cannot be written (Blender
+        refuses, and leaving Edit Mode would overwrite it), so the job waits."""
+        obj = self.obj()
+        return obj is not None and obj.mode != "OBJECT"
 
 
 def error_line(exc: Exception) -> str:
@@ -161,7 +198,8 @@ def run_sync(op, context, job: Job):
 def start_modal(op, context, job: Job):
     """Begin modal work (``invoke``): timer, progress, first preview."""
     op._job = job
-    RUNNING.add(job.obj_name)
+    if job.key is not None:
+        RUNNING.add(job.key)
     wm = context.window_manager
     op._timer = wm.event_timer_add(TIMER_INTERVAL, window=context.window)
     wm.progress_begin(0, 100)
@@ -177,7 +215,7 @@ def _status(context, text):
 
 
 def _cleanup(op, context):
-    RUNNING.discard(op._job.obj_name)
+    RUNNING.discard(op._job.key)
     wm = context.window_manager
     timer = getattr(op, "_timer", None)
     if timer is not None:
@@ -194,6 +232,15 @@ def modal_event(op, context, event):
     """Handle one event of a running solver operator (see module docstring)."""
     job: Job = op._job
     try:
+        if job.paused():
+            if event.type == "ESC" and event.value == "PRESS":
+                _leave_edit_mode(context, job.obj())
+            elif event.type == "TIMER":
+                _status(context, f"Gridshell: {job.label} paused: the web is in Edit Mode; "
+                                 "leave it (Tab) to continue (Esc: stop and keep)")
+                return {"RUNNING_MODAL"}
+            else:
+                return {"PASS_THROUGH"}
         if event.type == "ESC" and event.value == "PRESS":
             job.cancel()
             job.show()
@@ -223,3 +270,13 @@ def modal_event(op, context, event):
     if event.type == "Z" and (event.ctrl or getattr(event, "oskey", False)):
         return {"RUNNING_MODAL"}  # no undo while the solver runs
     return {"PASS_THROUGH"}
+
+
+def _leave_edit_mode(context, obj) -> None:
+    """Back to Object Mode (Esc while the job waits in Edit Mode: the job's
+    result must be written into the mesh; the user's edit-mode changes go
+    into the mesh first and are then replaced by the solver's web)."""
+    if obj is None or obj.mode == "OBJECT":
+        return
+    with context.temp_override(active_object=obj, object=obj):
+        bpy.ops.object.mode_set(mode="OBJECT")

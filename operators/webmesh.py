@@ -19,6 +19,7 @@ import numpy as np
 import bpy
 
 from ..solver import web as W
+from . import mesh_user_data as UD
 
 FAMILY_ATTRS = {"V": "gridshell_V", "U": "gridshell_U", "W": "gridshell_W"}
 ERROR_ATTR = "gridshell_error"
@@ -47,12 +48,16 @@ def write_mesh(me, verts: np.ndarray, faces: np.ndarray) -> None:
 
 def write_geometry(me, P: np.ndarray, faces: str = "TRIS") -> None:
     """Replace the geometry of mesh ``me`` by web ``P`` (m, n, 3) with the
-    family edge attributes."""
+    family edge attributes. The user's data on the rows both webs have (UV
+    maps, materials, shading, seams, vertex groups, own attributes) is kept
+    (:mod:`mesh_user_data`)."""
     P = np.asarray(P, dtype=np.float64)
     m, n = P.shape[:2]
+    kept = UD.capture(me, n, faces, lambda k: len(face_array(k, n, faces)) if k >= 2 else -1)
     me.clear_geometry()
     write_mesh(me, P.reshape(-1, 3), face_array(m, n, faces))
     write_family_attributes(me, n)
+    UD.restore(me, kept, m)
 
 
 def family_masks(edges: np.ndarray, n: int) -> dict:
@@ -80,6 +85,20 @@ def write_coords(me, P: np.ndarray) -> None:
     """Move the vertices of a mesh that already has the web's topology."""
     me.vertices.foreach_set("co", np.asarray(P, dtype=np.float32).reshape(-1))
     me.update()
+
+
+def has_grid(me, m: int, n: int, faces: str) -> bool:
+    """The mesh is the m x n web's grid: its vertex and face counts, and
+    its edges exactly the web's V, U (and, with triangles, W) edges."""
+    if len(me.vertices) != m * n or len(me.polygons) != len(face_array(m, n, faces)):
+        return False
+    ed = np.empty(len(me.edges) * 2, dtype=np.int64)
+    me.edges.foreach_get("vertices", ed)
+    k = family_masks(ed.reshape(-1, 2), n)
+    nw = (m - 1) * (n - 1) if faces == "TRIS" else 0
+    return bool((k["V"] | k["U"] | k["W"]).all() and k["V"].sum() == m * (n - 1)
+                and k["U"].sum() == (m - 1) * n and k["W"].sum() == nw
+                and len(me.edges) == m * (n - 1) + (m - 1) * n + nw)
 
 
 def show_web(me, P: np.ndarray, faces: str) -> None:

@@ -142,6 +142,90 @@ def settings_of(obj) -> S.Settings:
 NO_ACTIVE_WEB = "no active Gridshell web: select one (make it the active object)"
 
 
+def linked_from(obj):
+    """The library file a web's object or mesh comes from, or None. Linked
+    data cannot be written (Blender refused the new vertices of a Propagate
+    and then crashed on the coordinates), and a linked web's name may also
+    be a local web's."""
+    for idb in (obj, getattr(obj, "data", None)):
+        lib = getattr(idb, "library", None)
+        if lib is not None:
+            return lib.filepath or lib.name
+    return None
+
+
+def check_writable(obj) -> None:
+    """InputError unless the web's object and mesh are local, editable and
+    without shape keys."""
+    lib = linked_from(obj)
+    if lib:
+        raise InputError(f"web '{obj.name}' is linked from {lib}: make it local first (Object > "
+                         "Relations > Make Local > Selected Objects and Data) to work on it")
+    if getattr(obj.data, "shape_keys", None) is not None:
+        raise InputError(f"web '{obj.name}' has shape keys: the web is written to its vertices, "
+                         "which the shape keys hide; delete them (Object Data Properties > Shape "
+                         "Keys) to work on it")
+
+
+def similarity(X, Y):
+    """The rotation R, scale s and translation t that best map points X
+    (N, 3) onto Y (least squares, Umeyama 1991), and the largest distance
+    left: (s, R, t, residual). R is a proper rotation (det +1) or None when
+    only a reflection fits."""
+    mx, my = X.mean(axis=0), Y.mean(axis=0)
+    A, B = X - mx, Y - my
+    U, S, Vt = np.linalg.svd(A.T @ B)
+    d = np.sign(np.linalg.det(Vt.T @ U.T))
+    if d < 0:
+        return 1.0, None, None, np.inf
+    R = Vt.T @ U.T
+    var = float((A * A).sum())
+    s = float(S.sum() / var) if var > 0 else 1.0
+    t = my - s * (R @ mx)
+    res = float(np.linalg.norm(Y - (s * X @ R.T + t), axis=1).max())
+    return s, R, t, res
+
+
+#: Stored position arrays (x3 flat) that move with the web when it is moved
+#: as a whole; the auxiliaries are unit vectors, they only turn.
+_POSITION_KEYS = ("P", "appro_pos", "reset_P", "reset_appro_pos", "guide_points")
+_AUX_KEYS = ("aux", "reset_aux")
+
+
+def follow_whole_moves(obj) -> bool:
+    """If the mesh holds the stored web moved, turned or uniformly scaled as
+    a whole (Apply Transform, or every vertex moved together in Edit Mode),
+    carry the stored state along: positions, approximation targets, the
+    reset point and the guide polyline (the guide *object* does not move:
+    Re-solve says so if it no longer starts at V_0). Returns True when it
+    did. Without it the next solve pulled the web back to where it was
+    (its approximation targets) and Reset jumped back."""
+    st = obj.get(STATE_KEY)
+    if st is None or "P" not in st:
+        return False
+    P = _arr(st, "P").reshape(-1, 3)
+    co = webmesh.read_coords(obj.data)
+    if co.shape != P.shape or np.array_equal(P.astype(np.float32), co.astype(np.float32)):
+        return False
+    s, R, t, res = similarity(P, co)
+    size = float(np.linalg.norm(co.max(axis=0) - co.min(axis=0)))
+    # the mesh's float32 rounding, at the size and distance of the web
+    tol = 1e-5 * size + 8 * np.finfo(np.float32).eps * float(np.abs(co).max())
+    if R is None or res > tol:
+        return False  # an edit of some vertices: the operators take it as such
+    new = {}
+    for key in _POSITION_KEYS:
+        if key in st:
+            new[key] = (s * _arr(st, key).reshape(-1, 3) @ R.T + t).reshape(-1)
+    for key in _AUX_KEYS:
+        if key in st:
+            new[key] = (_arr(st, key).reshape(-1, 3) @ R.T).reshape(-1)
+    for key, v in new.items():
+        st[key] = v
+    st["L"] = float(st["L"]) * s
+    return True
+
+
 def shared_mesh_users(obj) -> list:
     """Names of the other objects that use ``obj``'s mesh. Each web object
     keeps its own solver state, so on a shared mesh a solve of one changes
@@ -179,6 +263,8 @@ def load_session(obj, *, reset: bool = False) -> S.WebSession:
     if obj is None:  # an operator called from a script without an active web
         raise InputError(NO_ACTIVE_WEB)
     pg = obj.gridshell
+    check_writable(obj)
+    moved_whole = follow_whole_moves(obj)
     st = obj.get(STATE_KEY)
     shared = shared_mesh_users(obj)
     if shared:
@@ -203,7 +289,8 @@ def load_session(obj, *, reset: bool = False) -> S.WebSession:
                 "its topology was edited; use Reset or build a new web")
         _check_grid_edges(obj, m, n)
         P = _arr(st, "P").reshape(m, n, 3)
-        if np.array_equal(P.reshape(-1, 3).astype(np.float32), co.astype(np.float32)):
+        if moved_whole or np.array_equal(P.reshape(-1, 3).astype(np.float32),
+                                         co.astype(np.float32)):
             if "aux" in st:
                 aux = _arr(st, "aux").reshape(tuple(st["aux_shape"]))
         else:

@@ -154,11 +154,14 @@ def test_invoke_without_event_loop_runs_execute():
 
 def test_a_running_web_refuses_a_second_job():
     web = build(curve=make_curve(), kind="GGG")
-    running = sys.modules[f"{MODULE}.operators.runner"].RUNNING
-    running.add(web.name)
+    runner = sys.modules[f"{MODULE}.operators.runner"]
+    runner.RUNNING.add(runner.object_key(web))
     try:
         with pytest.raises(RuntimeError, match="poll"):
             bpy.ops.gridshell.optimize(iterations=1)
+        web.name = "Renamed Web"  # a rename does not lift the guard
+        with pytest.raises(RuntimeError, match="poll"):
+            bpy.ops.gridshell.optimize(iterations=1)
     finally:
-        running.discard(web.name)
+        runner.RUNNING.discard(runner.object_key(web))
     assert bpy.ops.gridshell.optimize(iterations=1) == {"FINISHED"}

@@ -1,0 +1,169 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The user's own data on a web mesh, kept across a rebuild of its geometry.
+
+Propagate and Reset change the number of rows, so the web's mesh gets new
+geometry (``webmesh.write_geometry``), and ``Mesh.clear_geometry`` drops
+every attribute and the vertex groups with it: UV maps, material indices,
+smooth shading, seams and sharp edges, vertex group weights, the user's own
+attributes. :func:`capture` reads them before, :func:`restore` writes them
+back after, on the vertices, edges, faces and face corners that both webs
+have (rows stay where they are: growth appends rows after the last one, a
+Reset to fewer rows drops the last ones). New elements get the defaults.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+#: data_type -> (foreach field, values per element, NumPy dtype)
+_FIELDS = {
+    "FLOAT": ("value", 1, np.float32), "INT": ("value", 1, np.int32),
+    "INT8": ("value", 1, np.int32), "BOOLEAN": ("value", 1, bool),
+    "FLOAT_VECTOR": ("vector", 3, np.float32), "FLOAT2": ("vector", 2, np.float32),
+    "INT32_2D": ("value", 2, np.int32), "FLOAT_COLOR": ("color", 4, np.float32),
+    "BYTE_COLOR": ("color", 4, np.float32), "QUATERNION": ("value", 4, np.float32),
+}
+#: Blender's own topology layers (rebuilt by the new geometry) and seams,
+#: which are kept through ``MeshEdge.use_seam`` (a hidden attribute in 4.2)
+_SKIP = {"position", ".edge_verts", ".corner_vert", ".corner_edge", ".uv_seam", "uv_seam"}
+#: our attributes, written again after every rebuild
+_OURS = "gridshell_"
+
+
+class UserData:
+    """What :func:`capture` read: ``attrs`` [(name, domain, data_type, values
+    (count, width))], ``seams`` (E,) bool, ``edges`` (E, 2) vertex pairs,
+    ``groups`` [(name, weights (V,) with NaN where not a member)], the active
+    UV map's name and the grid it was read from (m, n, faces)."""
+
+    def __init__(self, m, n, faces):
+        self.m, self.n, self.faces = m, n, faces
+        self.attrs, self.groups = [], []
+        self.seams = self.edges = None
+        self.active_uv = None
+
+    def __bool__(self):
+        return bool(self.attrs or self.groups or (self.seams is not None and self.seams.any()))
+
+
+def _owner(me):
+    import bpy
+
+    for obj in bpy.data.objects:
+        if obj.data == me:
+            return obj
+    return None
+
+
+def capture(me, n: int, faces: str, face_count) -> UserData | None:
+    """Read the user's data of mesh ``me`` if it holds a web grid with ``n``
+    columns (vertex count a multiple of n, ``face_count(m)`` faces);
+    None otherwise (nothing to map)."""
+    nv = len(me.vertices)
+    if n <= 0 or nv == 0 or nv % n:
+        return None
+    m = nv // n
+    if len(me.polygons) != face_count(m):
+        return None
+    ud = UserData(m, n, faces)
+    for a in me.attributes:
+        if a.name in _SKIP or a.name.startswith(_OURS) or a.name.startswith("."):
+            continue
+        f = _FIELDS.get(a.data_type)
+        if f is None or a.domain not in ("POINT", "EDGE", "FACE", "CORNER"):
+            continue
+        field, width, dtype = f
+        vals = np.empty(len(a.data) * width, dtype=dtype)
+        a.data.foreach_get(field, vals)
+        ud.attrs.append((a.name, a.domain, a.data_type, vals.reshape(len(a.data), width)))
+    ne = len(me.edges)
+    ed = np.empty(ne * 2, dtype=np.int64)
+    me.edges.foreach_get("vertices", ed)
+    ud.edges = ed.reshape(-1, 2)
+    seams = np.empty(ne, dtype=bool)
+    me.edges.foreach_get("use_seam", seams)
+    ud.seams = seams
+    if me.uv_layers.active is not None:
+        ud.active_uv = me.uv_layers.active.name
+    obj = _owner(me)
+    if obj is not None and len(obj.vertex_groups):
+        w = np.full((len(obj.vertex_groups), nv), np.nan)
+        for v in me.vertices:  # no foreach access to deform weights
+            for g in v.groups:
+                w[g.group, v.index] = g.weight
+        ud.groups = [(vg.name, w[vg.index]) for vg in obj.vertex_groups]
+    return ud
+
+
+def _face_map(ud: UserData, m1: int):
+    """Old face index -> new face index (-1: gone) for a grid going from
+    ud.m to m1 rows (triangles: all first halves, then all second halves)."""
+    n = ud.n
+    q0, q1 = (ud.m - 1) * (n - 1), (m1 - 1) * (n - 1)
+    if ud.faces == "TRIS":
+        f = np.arange(2 * q0)
+        h, q = np.divmod(f, q0)
+        return np.where(q < q1, h * q1 + q, -1)
+    q = np.arange(q0)
+    return np.where(q < q1, q, -1)
+
+
+def _edge_map(old_edges, new_edges, nv):
+    """Old edge index -> new edge index (-1: gone), by their vertex pairs."""
+    def key(e):
+        a, b = np.sort(e, axis=1).T
+        return a * (nv + 1) + b
+    k_new = key(new_edges)
+    order = np.argsort(k_new)
+    k_old = key(old_edges)
+    pos = np.clip(np.searchsorted(k_new[order], k_old), 0, len(k_new) - 1)
+    hit = k_new[order][pos] == k_old if len(k_new) else np.zeros(len(k_old), bool)
+    return np.where(hit, order[pos], -1)
+
+
+def restore(me, ud: UserData | None, m1: int) -> None:
+    """Write what :func:`capture` read back onto ``me``, now an m1-row web of
+    the same columns and faces."""
+    if not ud:
+        return
+    n = ud.n
+    nv = m1 * n
+    vmap = np.where(np.arange(ud.m * n) < nv, np.arange(ud.m * n), -1)
+    fmap = _face_map(ud, m1)
+    k = 3 if ud.faces == "TRIS" else 4
+    lmap = (np.where(fmap[:, None] >= 0, fmap[:, None] * k + np.arange(k), -1)).ravel()
+    ne = len(me.edges)
+    ed = np.empty(ne * 2, dtype=np.int64)
+    me.edges.foreach_get("vertices", ed)
+    emap = _edge_map(ud.edges, ed.reshape(-1, 2), nv)
+    maps = {"POINT": (vmap, nv), "EDGE": (emap, ne),
+            "FACE": (fmap, len(me.polygons)), "CORNER": (lmap, len(me.loops))}
+    for name, domain, data_type, vals in ud.attrs:
+        field, width, dtype = _FIELDS[data_type]
+        mp, count = maps[domain]
+        attr = me.attributes.get(name)
+        if attr is None:
+            attr = me.attributes.new(name, data_type, domain)
+        out = np.zeros((count, width), dtype=dtype)
+        if data_type == "FLOAT_COLOR" or data_type == "BYTE_COLOR":
+            out[:] = 1.0  # Blender's default colour: white
+        keep = mp[: len(vals)] >= 0
+        out[mp[: len(vals)][keep]] = vals[keep]
+        attr.data.foreach_set(field, out.ravel())
+    if ud.seams is not None and ud.seams.any():
+        seams = np.zeros(ne, dtype=bool)
+        keep = emap >= 0
+        seams[emap[keep]] = ud.seams[keep]
+        me.edges.foreach_set("use_seam", seams)
+    if ud.active_uv is not None and ud.active_uv in me.uv_layers:
+        me.uv_layers.active = me.uv_layers[ud.active_uv]
+    if ud.groups:
+        obj = _owner(me)
+        if obj is not None:
+            for name, w in ud.groups:
+                vg = obj.vertex_groups.get(name) or obj.vertex_groups.new(name=name)
+                w = w[: min(len(w), nv)]
+                member = np.flatnonzero(~np.isnan(w))
+                for value in np.unique(w[member]):  # one call per distinct weight
+                    idx = member[w[member] == value]
+                    vg.add(idx.tolist(), float(value), "REPLACE")
+    me.update()

@@ -1,0 +1,254 @@
+"""The user's own data and objects survive our operators (a QA pass found
+each of these broken): mesh data on a web across Propagate and Reset, webs
+moved as a whole, linked webs, shape keys, renames and Edit Mode during a
+modal job, a guide left behind by a moved web."""
+from __future__ import annotations
+
+import os
+import sys
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+import bpy
+
+from gs_helpers import (GUIDE, MODULE, ReportingStandIn, build, check_consistent, make_curve,
+                        stored_P, view3d, web_array)
+
+
+def runner():
+    return sys.modules[f"{MODULE}.operators.runner"]
+
+
+def add_user_data(web):
+    """A UV map, a material index, smooth shading, a seam, a vertex group and
+    an own attribute, each with values that differ per element."""
+    me = web.data
+    uv = me.uv_layers.new(name="MyUV")
+    k = len(me.loops)
+    uv.data.foreach_set("uv", np.arange(2 * k, dtype=np.float32) / k)
+    web.data.materials.append(bpy.data.materials.new("A"))
+    web.data.materials.append(bpy.data.materials.new("B"))
+    mi = (np.arange(len(me.polygons)) % 2).astype(np.int32)
+    me.polygons.foreach_set("material_index", mi)
+    sm = np.arange(len(me.polygons)) % 3 == 0
+    me.polygons.foreach_set("use_smooth", sm)
+    me.edges[5].use_seam = True
+    seam = tuple(sorted(me.edges[5].vertices))
+    vg = web.vertex_groups.new(name="Supports")
+    vg.add([0, 1, 2], 0.25, "REPLACE")
+    vg.add([20], 0.75, "REPLACE")
+    a = me.attributes.new("my_load", "FLOAT", "POINT")
+    a.data.foreach_set("value", np.arange(len(me.vertices), dtype=np.float32))
+    me.update()
+    return {"uv": np.arange(2 * k, dtype=np.float32) / k, "mi": mi, "smooth": sm, "seam": seam}
+
+
+def check_user_data(web, ref, old_faces, old_loops, old_verts):
+    me = web.data
+    uv = np.empty(2 * len(me.loops), np.float32)
+    me.uv_layers["MyUV"].data.foreach_get("uv", uv)
+    mi = np.empty(len(me.polygons), np.int32)
+    me.polygons.foreach_get("material_index", mi)
+    sm = np.empty(len(me.polygons), bool)
+    me.polygons.foreach_get("use_smooth", sm)
+    # the first rows' faces: triangles are all first halves, then all second halves
+    m, n = web.gridshell.rows, web.gridshell.cols
+    q0 = old_faces // 2
+    q1 = (m - 1) * (n - 1)
+    new_of_old = np.concatenate([np.arange(q0), q1 + np.arange(q0)])
+    assert np.array_equal(mi[new_of_old], ref["mi"][:old_faces])
+    assert np.array_equal(sm[new_of_old], ref["smooth"][:old_faces])
+    loops = (new_of_old[:, None] * 3 + np.arange(3)).ravel()
+    assert np.array_equal(uv.reshape(-1, 2)[loops], ref["uv"].reshape(-1, 2)[:old_loops])
+    seams = [tuple(sorted(e.vertices)) for e in me.edges if e.use_seam]
+    assert seams == [ref["seam"]]
+    vg = web.vertex_groups["Supports"]
+    w = {v.index: g.weight for v in me.vertices for g in v.groups if g.group == vg.index}
+    assert w == pytest.approx({0: 0.25, 1: 0.25, 2: 0.25, 20: 0.75})
+    load = np.empty(len(me.vertices), np.float32)
+    me.attributes["my_load"].data.foreach_get("value", load)
+    assert np.array_equal(load[:old_verts], np.arange(old_verts, dtype=np.float32))
+    assert not load[old_verts:].any()
+
+
+def test_propagate_and_reset_keep_the_users_mesh_data():
+    web = build(curve=make_curve(), kind="GGG")
+    me = web.data
+    ref = add_user_data(web)
+    faces, loops, verts = len(me.polygons), len(me.loops), len(me.vertices)
+    assert bpy.ops.gridshell.propagate(rows=2) == {"FINISHED"}
+    assert web.gridshell.rows == 8
+    check_consistent(web, 8)
+    check_user_data(web, ref, faces, loops, verts)
+    assert bpy.ops.gridshell.reset() == {"FINISHED"}  # back to 6 rows: a rebuild
+    assert web.gridshell.rows == 6
+    check_user_data(web, ref, faces, loops, verts)
+    assert bpy.ops.gridshell.reset() == {"FINISHED"}  # same size: coordinates only
+    check_user_data(web, ref, faces, loops, verts)
+
+
+def _select(web):
+    for o in bpy.context.selected_objects:
+        o.select_set(False)
+    web.select_set(True)
+    bpy.context.view_layer.objects.active = web
+
+
+def test_a_web_moved_as_a_whole_stays_where_it_was_put():
+    """Apply Transform after moving, turning and scaling the web: Re-solve
+    and Reset used to pull it back to its old place (its stored targets).
+    Now they do on the moved web what they do on a copy left in place."""
+    web = build(curve=make_curve(), kind="GGG")
+    twin = web.copy()
+    twin.data = web.data.copy()
+    bpy.context.scene.collection.objects.link(twin)
+    web.location = (10.0, -2.0, 1.0)
+    web.rotation_euler = (0.0, 0.0, np.pi / 2)
+    web.scale = (1.5, 1.5, 1.5)
+    bpy.context.view_layer.update()
+    M = np.array(web.matrix_world)
+    with bpy.context.temp_override(active_object=web, selected_editable_objects=[web],
+                                   selected_objects=[web], object=web):
+        bpy.ops.object.transform_apply(location=True, rotation=True, scale=True)
+
+    def moved(obj):
+        return web_array(obj).reshape(-1, 3) @ M[:3, :3].T + M[:3, 3]
+
+    assert np.abs(web_array(web).reshape(-1, 3) - moved(twin)).max() < 1e-4
+    for op in (lambda: bpy.ops.gridshell.resolve(), lambda: bpy.ops.gridshell.propagate(rows=2),
+               lambda: bpy.ops.gridshell.reset()):
+        for obj in (twin, web):
+            _select(obj)
+            assert op() == {"FINISHED"}
+        # the same web, where the user put it (it was pulled back 10 m)
+        assert np.abs(web_array(web).reshape(-1, 3) - moved(twin)).max() < 1e-3
+    assert web.gridshell.rows == 6 and web.gridshell.E_c < 1e-6
+
+
+def test_an_edit_of_some_vertices_is_still_an_edit():
+    web = build(curve=make_curve(), kind="GGG")
+    co = web_array(web).reshape(-1, 3)
+    co[40] += (0.0, 0.0, 0.05)
+    web.data.vertices.foreach_set("co", co.astype(np.float32).ravel())
+    web.data.update()
+    mod = sys.modules[f"{MODULE}.operators.webstate"]
+    assert not mod.follow_whole_moves(web)
+    assert np.abs(stored_P(web).reshape(-1, 3)[40] - co[40]).max() > 0.04
+
+
+def test_a_linked_web_is_refused(tmp_path):
+    web = build(curve=make_curve(), kind="GGG")
+    lib = str(tmp_path / "lib.blend")
+    bpy.data.libraries.write(lib, {web}, fake_user=True)
+    bpy.data.objects.remove(web)
+    with bpy.data.libraries.load(lib, link=True) as (src, dst):
+        dst.objects = ["Arc Web"]
+    linked = dst.objects[0]
+    bpy.context.scene.collection.objects.link(linked)
+    bpy.context.view_layer.objects.active = linked
+    assert linked.library is not None
+    for op in (bpy.ops.gridshell.reset, bpy.ops.gridshell.propagate, bpy.ops.gridshell.resolve,
+               bpy.ops.gridshell.extract_slats):
+        with pytest.raises(RuntimeError, match="linked from"):
+            op()
+    mod = sys.modules[f"{MODULE}.operators.webstate"]
+    with pytest.raises(mod.InputError, match="make it local"):
+        mod.load_session(linked)
+
+
+def test_a_web_with_shape_keys_is_refused():
+    web = build(curve=make_curve(), kind="GGG")
+    web.shape_key_add(name="Basis")
+    before = web_array(web).copy()
+    with pytest.raises(RuntimeError, match="shape keys"):
+        bpy.ops.gridshell.optimize(iterations=2)
+    assert np.array_equal(web_array(web), before)
+    mod = sys.modules[f"{MODULE}.operators.webstate"]
+    with pytest.raises(mod.InputError, match="shape keys"):
+        mod.load_session(web)
+
+
+TIMER = SimpleNamespace(type="TIMER", value="NOTHING", ctrl=False, oskey=False, shift=False)
+ESC = SimpleNamespace(type="ESC", value="PRESS", ctrl=False, oskey=False, shift=False)
+
+
+def _drive(cls, op, events):
+    win, area, region, _ = view3d()
+    out = []
+    with bpy.context.temp_override(window=win, area=area, region=region):
+        for ev in events:
+            out.append(cls.modal(op, bpy.context, ev))
+            if out[-1] not in ({"RUNNING_MODAL"}, {"PASS_THROUGH"}):
+                break
+    return out
+
+
+def test_a_rename_during_a_modal_job_is_followed(monkeypatch):
+    monkeypatch.setattr(runner(), "STEP_BUDGET", 0.0)
+    web = build(curve=make_curve(), kind="GGG")
+    job = sys.modules[f"{MODULE}.operators.propagate"].make_propagate_job(bpy.context, 2)
+    op = ReportingStandIn(_job=job, _timer=None)
+    cls = bpy.types.GRIDSHELL_OT_propagate
+    _drive(cls, op, [TIMER] * 3)
+    web.name = "Renamed Web"
+    res = _drive(cls, op, [TIMER] * 2000)
+    assert res[-1] == {"FINISHED"}, op.reports
+    assert web.gridshell.rows == 8
+    check_consistent(web, 8)
+    assert not runner().RUNNING
+
+
+def test_edit_mode_during_a_modal_job_pauses_it(monkeypatch):
+    monkeypatch.setattr(runner(), "STEP_BUDGET", 0.0)
+    web = build(curve=make_curve(), kind="GGG")
+    job = sys.modules[f"{MODULE}.operators.propagate"].make_propagate_job(bpy.context, 2)
+    op = ReportingStandIn(_job=job, _timer=None)
+    cls = bpy.types.GRIDSHELL_OT_propagate
+    _drive(cls, op, [TIMER] * 3)
+    shown = len(web.data.vertices)
+    with bpy.context.temp_override(active_object=web, object=web):
+        bpy.ops.object.mode_set(mode="EDIT")
+    units = job.units
+    res = _drive(cls, op, [TIMER] * 5)
+    assert res == [{"RUNNING_MODAL"}] * 5 and job.units == units  # waits
+    with bpy.context.temp_override(active_object=web, object=web):
+        bpy.ops.object.mode_set(mode="OBJECT")
+    assert len(web.data.vertices) == shown
+    res = _drive(cls, op, [TIMER] * 2000)
+    assert res[-1] == {"FINISHED"}, op.reports
+    check_consistent(web, 8)
+
+
+def test_esc_in_edit_mode_stops_the_job_and_keeps_the_web(monkeypatch):
+    monkeypatch.setattr(runner(), "STEP_BUDGET", 0.0)
+    web = build(curve=make_curve(), kind="GGG")
+    job = sys.modules[f"{MODULE}.operators.propagate"].make_propagate_job(bpy.context, 3)
+    op = ReportingStandIn(_job=job, _timer=None)
+    cls = bpy.types.GRIDSHELL_OT_propagate
+    _drive(cls, op, [TIMER] * 30)
+    with bpy.context.temp_override(active_object=web, object=web):
+        bpy.ops.object.mode_set(mode="EDIT")
+    res = _drive(cls, op, [ESC])
+    assert res == [{"FINISHED"}], op.reports
+    assert web.mode == "OBJECT"
+    check_consistent(web, web.gridshell.rows)
+    assert 6 <= web.gridshell.rows <= 9
+
+
+def test_resolve_refuses_a_guide_left_behind_by_a_moved_web():
+    guide = make_curve("Guide", pts=GUIDE)
+    web = build(curve=make_curve(), guide=guide, kind="AGG")
+    web.location = (5.0, 0.0, 0.0)
+    bpy.context.view_layer.update()
+    with bpy.context.temp_override(active_object=web, selected_editable_objects=[web],
+                                   selected_objects=[web], object=web):
+        bpy.ops.object.transform_apply(location=True, rotation=False, scale=False)
+    before = web_array(web).copy()
+    with pytest.raises(RuntimeError, match="starts .* from the end of V_0"):
+        bpy.ops.gridshell.resolve()
+    assert np.array_equal(web_array(web), before)
+    guide.location = (5.0, 0.0, 0.0)  # the guide moved along: fine again
+    bpy.context.view_layer.update()
+    assert bpy.ops.gridshell.resolve() == {"FINISHED"}
