@@ -16,6 +16,8 @@ from .runner import error_line
 
 #: ID property marking objects and collections this operator made.
 MARK = "gridshell_slats_of"
+#: ID pointer from our slat objects and collection to their web
+KEY = "gridshell_slats_web"
 
 
 def family_mesh(name, slats):
@@ -67,7 +69,7 @@ class GRIDSHELL_OT_extract_slats(bpy.types.Operator):
             self.report({"ERROR"}, error_line(exc))
             return {"CANCELLED"}
         overlap = overlap_warning(P, web.gridshell.kind, self.every, width)
-        coll = webmesh.owned_collection(context, web, f"{web.name} Slats", MARK)
+        coll = webmesh.owned_collection(context, web, f"{web.name} Slats", MARK, KEY)
         made = []
         for fam in W.FAMILIES:
             if not slats[fam]:
@@ -75,12 +77,12 @@ class GRIDSHELL_OT_extract_slats(bpy.types.Operator):
             name = f"{web.name} Slats {fam}"
             obj = bpy.data.objects.new(name, family_mesh(name, slats[fam]))
             obj.matrix_world = web.matrix_world
-            obj[MARK] = web.name
             obj["gridshell_family"] = fam
             obj["gridshell_slat_ids"] = " ".join(s.id for s in slats[fam])
             obj["gridshell_slat_lengths"] = np.array([s.length for s in slats[fam]], dtype=np.float64)
             obj["gridshell_slat_type"] = slats[fam][0].type
             coll.objects.link(obj)
+            webmesh.mark_ours(obj, KEY, MARK, web)
             made.append(f"{len(slats[fam])} {fam}")
         total = sum(s.length for f in W.FAMILIES for s in slats[f])
         self.report({"INFO"}, f"Extracted slats of '{web.name}' into '{coll.name}': "

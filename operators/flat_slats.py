@@ -38,6 +38,8 @@ from .runner import error_line
 
 #: ID property marking the objects and the collection this operator made.
 MARK = "gridshell_flat_slats_of"
+#: ID pointer from our flat slat objects and collection to their web
+KEY = "gridshell_flat_slats_web"
 STRESS_ATTR = "gridshell_stress"
 STRESS_COLOR_ATTR = "gridshell_stress_color"
 
@@ -118,7 +120,7 @@ class GRIDSHELL_OT_show_flat_slats(FC.FabricationOverrides, bpy.types.Operator):
         except Exception as exc:  # noqa: BLE001 - one line, nothing created
             self.report({"ERROR"}, error_line(exc))
             return {"CANCELLED"}
-        coll = webmesh.owned_collection(context, web, f"{web.name} Flat Slats", MARK)
+        coll = webmesh.owned_collection(context, web, f"{web.name} Flat Slats", MARK, KEY)
         loc = placement(web, P, 2.0 * max(fab.width, 5.0 * scale))
         made = []
         for f, (verts, faces, slat_of, node, stress) in arrays.items():
@@ -127,7 +129,6 @@ class GRIDSHELL_OT_show_flat_slats(FC.FabricationOverrides, bpy.types.Operator):
             obj = bpy.data.objects.new(name, flat_mesh(name, verts, faces, slat_of, node, stress, allow))
             obj.location = loc
             sl = [it[0] for it in fams[f]]
-            obj[MARK] = web.name
             obj["gridshell_family"] = f
             obj["gridshell_slat_ids"] = " ".join(s.id for s in sl)
             obj["gridshell_slat_lengths"] = np.array([s.length for s in sl], dtype=np.float64)
@@ -135,6 +136,7 @@ class GRIDSHELL_OT_show_flat_slats(FC.FabricationOverrides, bpy.types.Operator):
             if fab.material is not None:
                 obj["gridshell_slat_stress"] = np.array([s.stress_MPa for s in sl], dtype=np.float64)
             coll.objects.link(obj)
+            webmesh.mark_ours(obj, KEY, MARK, web)
             made.append(f"{len(sl)} {f}")
         FC.store_summary(web, fab, f"flat slats in '{coll.name}'")
         self.report({FC.report_level(fab)}, f"laid out the flat slats of '{web.name}' in '{coll.name}': "

@@ -160,10 +160,12 @@ def show_colors(me, col) -> None:
 def new_web_object(context, name: str, P: np.ndarray, faces: str):
     """A new mesh object ``name`` holding web P (world coordinates, identity
     transform), linked to the active collection, made active and selected."""
+    coll = getattr(context, "collection", None)
+    if coll is None or coll.library is not None or getattr(coll, "override_library", None):
+        coll = context.scene.collection  # a linked collection takes no new objects
     me = bpy.data.meshes.new(name)
     write_geometry(me, P, faces)
     obj = bpy.data.objects.new(name, me)
-    coll = getattr(context, "collection", None) or context.scene.collection
     coll.objects.link(obj)
     select_only(context, obj)
     return obj
@@ -187,19 +189,55 @@ def remove_object(obj) -> None:
         bpy.data.meshes.remove(me)
 
 
-def owned_collection(context, web, name, mark):
-    """The collection ``name`` that holds objects we made from ``web``: ours
-    from an earlier run (marked ``mark`` = web name; its old objects of ours
-    are removed, anything else in it is left alone; Blender may have renamed
-    it "<name>.001"), or a new one beside the web."""
+#: Our output objects and collections carry their own name under this key:
+#: Blender copies ID properties to a Shift+D copy or a duplicated collection,
+#: which then has another name, so a copy the user made is never taken for ours.
+OWN_NAME = "gridshell_own_name"
+
+
+def _ours(idb, key, web) -> bool:
+    """``idb`` is an output of ours for ``web``: local, pointing to the web
+    (an ID pointer: it follows renames of the web, and a copy of the web does
+    not inherit it) and still under the name we gave it."""
+    return (idb.library is None and idb.get(key) == web and idb.get(OWN_NAME) == idb.name)
+
+
+def mark_ours(idb, key, mark, web) -> None:
+    """Mark an object or collection we just made for ``web`` (``mark``: the
+    web's name, for people reading the custom properties)."""
+    idb[mark] = web.name
+    idb[key] = web
+    idb[OWN_NAME] = idb.name
+
+
+def _in_scene(coll, scene) -> bool:
+    return coll == scene.collection or coll in scene.collection.children_recursive
+
+
+def output_parent(context, web):
+    """Where our output collections go: the web's first collection in this
+    scene that is local, else the scene's own collection."""
+    scene = context.scene
+    for c in web.users_collection:
+        if c.library is None and _in_scene(c, scene):
+            return c
+    return scene.collection
+
+
+def owned_collection(context, web, name, mark, key):
+    """The collection that holds the outputs ``key`` of ``web``: ours from an
+    earlier run (:func:`_ours`; its objects of ours are removed, anything
+    else in it, copies of ours included, is left alone), or a new one beside
+    the web in this scene."""
     for coll in bpy.data.collections:
-        if coll.get(mark) == web.name and coll.name.startswith(name):
+        if _ours(coll, key, web):
             for o in list(coll.objects):
-                if o.get(mark) == web.name:
+                if _ours(o, key, web):
                     remove_object(o)
+            if not _in_scene(coll, context.scene):
+                output_parent(context, web).children.link(coll)
             return coll
     coll = bpy.data.collections.new(name)
-    coll[mark] = web.name
-    parent = web.users_collection[0] if web.users_collection else context.scene.collection
-    parent.children.link(coll)
+    mark_ours(coll, key, mark, web)
+    output_parent(context, web).children.link(coll)
     return coll

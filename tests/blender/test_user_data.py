@@ -252,3 +252,57 @@ def test_resolve_refuses_a_guide_left_behind_by_a_moved_web():
     guide.location = (5.0, 0.0, 0.0)  # the guide moved along: fine again
     bpy.context.view_layer.update()
     assert bpy.ops.gridshell.resolve() == {"FINISHED"}
+
+
+def _extract(web):
+    _select(web)
+    assert bpy.ops.gridshell.extract_slats() == {"FINISHED"}
+
+
+def test_extract_slats_never_deletes_the_users_copies():
+    """Ownership went by the web's name in a custom property that Blender
+    copies: a Shift+D copy of a slat object, a duplicated slats collection
+    and the slats of a renamed web were deleted by the next Extract Slats."""
+    web = build(curve=make_curve(), kind="GGG")
+    _extract(web)
+    coll = bpy.data.collections["Arc Web Slats"]
+    ours = sorted(o.name for o in coll.objects)
+    mine = coll.objects[0].copy()  # Shift+D of a slat object: same collection
+    mine.name = "My tuned slat"
+    coll.objects.link(mine)
+    dup = coll.copy()  # a duplicated collection, renamed by the user
+    dup.name = "Arc Web Slats (v1 keep)"
+    bpy.context.scene.collection.children.link(dup)
+    _extract(web)
+    assert "My tuned slat" in {o.name for o in coll.objects}
+    assert sorted(o.name for o in coll.objects if o.name != "My tuned slat") == ours
+    assert set(dup.objects) and dup.name == "Arc Web Slats (v1 keep)"
+    # rename the web, build another from the same curve: it has the old name
+    web.name = "Web A"
+    web_b = build(curve=bpy.data.objects["Arc"], kind="GGG")
+    assert web_b.name == "Arc Web"
+    _extract(web_b)
+    assert set(coll.objects) >= {bpy.data.objects[n] for n in ours}  # A's slats stay
+    assert len([c for c in bpy.data.collections if c.name.startswith("Arc Web Slats")]) == 3
+    # the renamed web still finds its own collection
+    _extract(web)
+    assert len([c for c in bpy.data.collections if c.name.startswith("Arc Web Slats")]) == 3
+    assert "My tuned slat" in {o.name for o in coll.objects}
+
+
+def test_build_into_a_linked_active_collection_goes_to_the_scene(tmp_path):
+    lib = str(tmp_path / "lib.blend")
+    c = bpy.data.collections.new("LibColl")
+    bpy.data.libraries.write(lib, {c}, fake_user=True)
+    bpy.data.collections.remove(c)
+    with bpy.data.libraries.load(lib, link=True) as (src, dst):
+        dst.collections = ["LibColl"]
+    linked = dst.collections[0]
+    bpy.context.scene.collection.children.link(linked)
+    layer = bpy.context.view_layer.layer_collection.children[linked.name]
+    bpy.context.view_layer.active_layer_collection = layer
+    assert bpy.context.collection == linked
+    n_obj, n_me = len(bpy.data.objects), len(bpy.data.meshes)
+    web = build(curve=make_curve(), kind="GGG")
+    assert web.users_collection == (bpy.context.scene.collection,)
+    assert (len(bpy.data.objects), len(bpy.data.meshes)) == (n_obj + 2, n_me + 1)  # curve + web
