@@ -69,7 +69,10 @@ class _Base:
         d = np.arange(3 * self.N)
         return self.entry_index(d, d)
 
-    #: solves with the factor of the last :meth:`solve` (set by ``solve``)
+    #: solves with the factor of the last :meth:`solve` (set by ``solve``).
+    #: It must not refer to the system itself: a reference cycle kept every
+    #: round's system and factor (hundreds of MB at 100 x 100) alive until the
+    #: garbage collector happened to run.
     _again = None
 
     def solve_again(self, rhs: np.ndarray) -> np.ndarray:
@@ -123,9 +126,10 @@ class BandedSystem(_Base):
         b[perm] = rhs
         self._again = None
         c = sla.cholesky_banded(ab, lower=True, check_finite=False)
+        ndof = self.ndof
 
         def again(rhs):
-            b = np.empty(self.ndof)
+            b = np.empty(ndof)
             b[perm] = rhs
             return sla.cho_solve_banded((c, True), b, check_finite=False)[perm]
 
@@ -377,13 +381,14 @@ class CompactBandedSystem(_BlockStorage):
         self._again = None
         c = sla.cholesky_banded(ab.reshape(self.bw + 1, self.ndof, order="F"), lower=True,
                                 overwrite_ab=True, check_finite=False)
+        pdof = self.pdof
 
         def again(rhs):
             # c lives in the persistent band array until the next solve
-            y = sla.cho_solve_banded((c, True), rhs[self.pdof], overwrite_b=True,
+            y = sla.cho_solve_banded((c, True), rhs[pdof], overwrite_b=True,
                                      check_finite=False)
             x = np.empty_like(y)
-            x[self.pdof] = y
+            x[pdof] = y
             return x
 
         self._again = again
@@ -669,10 +674,18 @@ class MultifrontalSystem(_BlockStorage):
         return x
 
     def solve(self, data, rhs):
-        self._again = None
+        self._factored = False
         self.factor(data)
-        self._again = self.solve_factored
+        self._factored = True
         return self.solve_factored(rhs)
+
+    _factored = False
+
+    def solve_again(self, rhs):
+        # not a stored bound method: that is a reference cycle
+        if not self._factored:
+            raise RuntimeError("solve_again before any solve")
+        return self.solve_factored(np.asarray(rhs, float))
 
 
 _LAPACK_CACHE = []
@@ -715,10 +728,12 @@ class NDSuperLUSystem(_BlockStorage):
         if np.any(lu.U.diagonal() <= 0):
             raise np.linalg.LinAlgError("matrix is not positive definite")
 
+        pdof = self.pdof
+
         def again(rhs):
-            y = lu.solve(rhs[self.pdof])
+            y = lu.solve(rhs[pdof])
             x = np.empty_like(y)
-            x[self.pdof] = y
+            x[pdof] = y
             return x
 
         self._again = again

@@ -129,6 +129,52 @@ def test_solve_again_reuses_the_last_factor(backend):
         sys_.solve_again(rhs)
 
 
+@pytest.mark.parametrize("backend", list(BACKENDS))
+def test_a_solved_system_is_freed_without_the_garbage_collector(backend):
+    """A system that kept its factor through a reference cycle (a stored
+    closure or bound method referring to itself) stayed in memory until a
+    full gc ran: 100 x 100 Optimize rounds in Blender grew to 1.1 GB."""
+    import gc
+    import weakref
+
+    m, n = 9, 7
+    rng = np.random.default_rng(3)
+    pairs, groups = web_pattern("GGG", m, n)
+    terms, A, shift = random_spd(m, n, groups, rng)
+    gc.disable()
+    try:
+        sys_ = BACKENDS[backend](m, n, pairs)
+        sys_.solve(assemble(sys_, terms, shift), rng.standard_normal(3 * m * n))
+        sys_.solve_again(rng.standard_normal(3 * m * n))
+        ref = weakref.ref(sys_)
+        del sys_
+        assert ref() is None
+    finally:
+        gc.enable()
+
+
+@pytest.mark.parametrize("rule", ["gn", "lm", "lmcap"])
+def test_a_solver_is_freed_without_the_garbage_collector(rule):
+    import gc
+    import weakref
+
+    m, n = 8, 9
+    P = np.zeros((m, n, 3))
+    P[..., 0], P[..., 1] = np.meshgrid(np.arange(n) * 0.3, np.arange(m) * 0.3)
+    P[..., 2] = 0.1 * np.sin(P[..., 0]) * np.cos(P[..., 1])
+    pb = O.Problem("GGG", m, n, 0.3, appro_ids=np.arange(n), appro_pos=P[0].copy())
+    gc.disable()
+    try:
+        s = O.Solver(pb, P, rule=rule)
+        for _ in range(3):
+            s.step()
+        refs = [weakref.ref(s), weakref.ref(s.sys)]
+        del s
+        assert [r() for r in refs] == [None, None]
+    finally:
+        gc.enable()
+
+
 @pytest.mark.parametrize("runcost", [0.0, 1e12])
 def test_multifrontal_extend_add_paths(monkeypatch, runcost):
     """Slice (contiguous runs) and fancy-index extend-add give the same result."""
