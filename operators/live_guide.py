@@ -188,13 +188,14 @@ def live_update(scene, view_layer, depsgraph, now: float | None = None, state: L
     """One Live Guide check for the active web. Returns (status, message):
 
     * "off", "no_web", "no_guide", "busy", "unchanged": nothing done;
-    * "throttled": the guide changed within :data:`MIN_INTERVAL` of the last
-      re-solve; call again later (the handler sets a timer);
+    * "throttled": the guide changed within :data:`MIN_INTERVAL` of the end
+      of the last re-solve; call again later (the handler sets a timer);
     * "solved": the web was re-solved for the new guide and written back;
     * "error": the guide is unusable (deleted, inflection, ...): the web is
       untouched and the message says why (also in the web's warning).
     """
-    now = time.perf_counter() if now is None else now
+    t_call = time.perf_counter()
+    now = t_call if now is None else now
     gs = scene.gridshell
     if not gs.live_guide:
         return "off", ""
@@ -259,7 +260,9 @@ def live_update(scene, view_layer, depsgraph, now: float | None = None, state: L
     webstate.evaluate_and_show(obj, None, time.perf_counter() - t0)
     obj.gridshell.status = "live guide" + ("" if settled else " (settling)")
     set_guide_warning(obj, session)
-    state.last_time = now
+    # the interval runs from the end of this re-solve: one longer than the
+    # interval (a big web) let the follow-up rounds run back to back
+    state.last_time = now + (time.perf_counter() - t_call)
     return "solved", f"Live Guide: re-solved '{obj.name}': E_c {obj.gridshell.E_c:.3g}"
 
 

@@ -509,12 +509,16 @@ def test_live_guide_resolves_after_a_guide_edit_throttled(guided, no_handler):
     for _ in range(LG.MAX_ROUNDS):  # follow-up rounds (timers) until the web settles
         if not state.more:
             break
-        assert live(LG, state, t + 0.01)[0] == "throttled"
-        t += LG.MIN_INTERVAL
+        # the interval counts from the end of the last re-solve (from its start,
+        # a re-solve longer than the interval let the next follow right away)
+        assert state.last_time > t
+        assert live(LG, state, state.last_time + 0.9 * LG.MIN_INTERVAL)[0] == "throttled"
+        t = state.last_time + LG.MIN_INTERVAL
         assert live(LG, state, t)[0] == "solved"
     assert not state.more
-    assert live(LG, state, t + 0.01)[0] == "unchanged"
+    assert live(LG, state, state.last_time + 0.01)[0] == "unchanged"
     g.data.splines[0].points[3].co = (0.88, -0.75, 0.44, 1.0)
+    t = state.last_time
     assert live(LG, state, t + 0.1)[0] == "throttled"  # within MIN_INTERVAL of the last solve
     assert live(LG, state, t + 0.1 + LG.MIN_INTERVAL)[0] == "solved"
 
