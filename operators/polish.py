@@ -11,13 +11,43 @@ import bpy
 from bpy.props import FloatProperty, IntProperty
 
 from ..solver import iso as ISO
-from . import webmesh, webstate
-from .base import active_web, poll_active_web
-from .runner import error_line
+from . import runner, webstate
+from .base import SolverOperator, active_web, poll_active_web, restore_start
 
 
-class GRIDSHELL_OT_polish(bpy.types.Operator):
-    """Return the active GGG web to an accurate GGG web with the full energy (after isometric dragging) and report the largest displacement this caused"""
+def make_polish_job(context, iterations: int, tolerance: float):
+    """A :class:`runner.Job` polishing the active web: progress per
+    iteration, Esc keeps the best state (a 100 x 100 web took 12 s)."""
+    obj = active_web(context)
+    session = webstate.load_session(obj)
+    rep = {}
+    steps = ISO.polish_steps(session, iterations, tolerance, report=rep)
+
+    def finish(ctx, job):
+        o = job.obj()
+        webstate.store(o, session, reset=False)
+        webstate.evaluate_and_show(o, session, job.seconds)
+        pg = o.gridshell
+        pg.status = (f"polished: moved at most {rep['max_displacement_rel']:.2e} of the "
+                     "bounding-box diagonal")
+        msg = (f"Polished in {rep['iterations']} iterations: E_c {rep['E_c_before']:.3g} → "
+               f"{rep['E_c']:.3g}; largest displacement {rep['max_displacement']:.4g} = "
+               f"{rep['max_displacement_rel']:.3e} of the bounding-box diagonal")
+        if tolerance > 0 and not rep["E_c"] <= tolerance:
+            # not an accurate GGG web yet: say so, not just "polished"
+            msg += (f"; E_c is still above the tolerance {tolerance:g}: Polish again or give "
+                    "it more iterations")
+            pg.status = "polish stopped above the tolerance: " + pg.status.split(": ", 1)[1]
+            job.finish_level = "WARNING"
+        job.finish_message = msg
+
+    return runner.Job(obj.name, session, steps, total=max(iterations, 1), unit="iteration",
+                      label="Polish", faces=obj.gridshell.faces, finish=finish,
+                      fail=restore_start)
+
+
+class GRIDSHELL_OT_polish(SolverOperator, bpy.types.Operator):
+    """Return the active GGG web to an accurate GGG web with the full energy (after isometric dragging) and report the largest displacement this caused (Esc stops and keeps the best state)"""
 
     bl_idname = "gridshell.polish"
     bl_label = "Polish"
@@ -40,31 +70,5 @@ class GRIDSHELL_OT_polish(bpy.types.Operator):
             return False
         return True
 
-    def execute(self, context):
-        t0 = time.perf_counter()
-        obj = active_web(context)
-        try:
-            session = webstate.load_session(obj)
-            rep = ISO.polish(session, self.iterations, self.tolerance)
-        except Exception as exc:  # noqa: BLE001 - bad input or a failed solve: web untouched
-            self.report({"ERROR"}, "Polish: " + error_line(exc))
-            return {"CANCELLED"}
-        if not np.all(np.isfinite(session.P)):
-            self.report({"ERROR"}, "Polish: the solver produced non-finite coordinates; nothing was kept")
-            return {"CANCELLED"}
-        webmesh.write_coords(obj.data, session.P)
-        webstate.store(obj, session, reset=False)
-        webstate.evaluate_and_show(obj, session, time.perf_counter() - t0)
-        pg = obj.gridshell
-        pg.status = (f"polished: moved at most {rep['max_displacement_rel']:.2e} of the "
-                     "bounding-box diagonal")
-        msg = (f"polished in {rep['iterations']} iterations: E_c {rep['E_c_before']:.3g} → "
-               f"{rep['E_c']:.3g}; largest displacement {rep['max_displacement']:.4g} = "
-               f"{rep['max_displacement_rel']:.3e} of the bounding-box diagonal")
-        short = self.tolerance > 0 and not rep["E_c"] <= self.tolerance
-        if short:  # not an accurate GGG web yet: say so, not just "polished"
-            msg += (f"; E_c is still above the tolerance {self.tolerance:g}: Polish again or give "
-                    "it more iterations")
-            pg.status = "polish stopped above the tolerance: " + pg.status.split(": ", 1)[1]
-        self.report({"WARNING"} if short else {"INFO"}, msg)
-        return {"FINISHED"}
+    def make_job(self, context):
+        return make_polish_job(context, self.iterations, self.tolerance)

@@ -301,6 +301,38 @@ def iso_deviation(P, P_ref) -> dict:
             "D": float(np.max(np.abs(cur[2] - ref[2]) / scale))}
 
 
+def polish_steps(session, iterations: int = POLISH_ITERATIONS,
+                 tolerance: float = POLISH_TOLERANCE, weights=None, report=None):
+    """Generator form of :func:`polish`: yields each LM iteration's record
+    (so a caller can show progress and stop at any iteration, keeping the
+    best state, as the Blender operator does) and fills the dict ``report``
+    with :func:`polish`'s report when it ends or is closed. Bad input raises
+    InputError here, before the first step."""
+    if session.kind != "GGG":
+        raise InputError(f"Polish follows isometric editing of GGG webs; this web is {session.kind}")
+    if iterations < 0:
+        raise InputError(f"polish iterations must be >= 0, not {iterations}")
+    return _polish_steps(session, iterations, tolerance, weights, report)
+
+
+def _polish_steps(session, iterations, tolerance, weights, report):
+    P0 = session.P.copy()
+    Ec0 = EN.evaluate(P0, session.kind).E_c
+    session.aux = None  # positions moved: auxiliaries from the geometry
+    it0 = session.iterations
+    try:
+        yield from session.optimize_steps(iterations, rule="lm", tolerance=tolerance,
+                                          weights=weights)
+    finally:
+        if report is not None:
+            ev = session.evaluate()
+            d = float(np.linalg.norm(session.P - P0, axis=2).max())
+            bb = W.bbd(P0)
+            report.update({"E_c_before": float(Ec0), "E_c": float(ev.E_c), "max_displacement": d,
+                           "max_displacement_rel": d / bb if bb > 0 else 0.0,
+                           "iterations": session.iterations - it0, "status": session.status})
+
+
 def polish(session, iterations: int = POLISH_ITERATIONS, tolerance: float = POLISH_TOLERANCE,
            weights=None) -> dict:
     """Return the session's web to an accurate GGG web (paper Fig. 13 c-d) with
@@ -311,18 +343,7 @@ def polish(session, iterations: int = POLISH_ITERATIONS, tolerance: float = POLI
     ``max_displacement_rel`` (divided by the bounding-box diagonal of the
     web before polishing), ``iterations``, ``status``.
     """
-    if session.kind != "GGG":
-        raise InputError(f"Polish follows isometric editing of GGG webs; this web is {session.kind}")
-    if iterations < 0:
-        raise InputError(f"polish iterations must be >= 0, not {iterations}")
-    P0 = session.P.copy()
-    Ec0 = EN.evaluate(P0, session.kind).E_c
-    session.aux = None  # positions moved: auxiliaries from the geometry
-    it0 = session.iterations
-    session.optimize(iterations, rule="lm", tolerance=tolerance, weights=weights)
-    ev = session.evaluate()
-    d = float(np.linalg.norm(session.P - P0, axis=2).max())
-    bb = W.bbd(P0)
-    return {"E_c_before": float(Ec0), "E_c": float(ev.E_c), "max_displacement": d,
-            "max_displacement_rel": d / bb if bb > 0 else 0.0,
-            "iterations": session.iterations - it0, "status": session.status}
+    rep = {}
+    for _ in polish_steps(session, iterations, tolerance, weights, rep):
+        pass
+    return rep

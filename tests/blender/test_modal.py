@@ -165,3 +165,25 @@ def test_a_running_web_refuses_a_second_job():
     finally:
         runner.RUNNING.discard(runner.object_key(web))
     assert bpy.ops.gridshell.optimize(iterations=1) == {"FINISHED"}
+
+
+def test_polish_runs_modally_with_progress_and_esc(one_step_per_event):
+    """Polish ran synchronously (12 s without feedback on a 100 x 100 web)."""
+    web = build(curve=make_curve(), kind="GGG")
+    co = web_array(web).reshape(-1, 3)
+    co[45] += (0.0, 0.0, 0.03)  # something to polish
+    web.data.vertices.foreach_set("co", co.astype(np.float32).ravel())
+    web.data.update()
+    job = ops_module("polish").make_polish_job(bpy.context, 30, 1e-9)
+    op = StandIn(job)
+    cls = bpy.types.GRIDSHELL_OT_polish
+    res = drive(cls, op, [TIMER] * 3 + [ESC])
+    assert res[:3] == [{"RUNNING_MODAL"}] * 3 and res[-1] == {"FINISHED"}
+    assert 1 <= job.units <= 4
+    assert op.reports[-1][1].startswith("Stopped: Polished in ")
+    check_consistent(web, 6)
+    job = ops_module("polish").make_polish_job(bpy.context, 30, 1e-9)
+    op = StandIn(job)
+    res = drive(cls, op, [TIMER] * 200)
+    assert res[-1] == {"FINISHED"} and web.gridshell.E_c <= 1e-8
+    assert web.gridshell.status.startswith("polished: moved at most")
