@@ -293,9 +293,10 @@ def check_web(P, name="the web", straight_tol=1e-6):
 
     InputError (one line) for: a wrong shape; NaN or inf; coordinates
     outside the range the solver computes with (:func:`check_magnitude`);
-    two neighbouring vertices of a row or a column that coincide (within
-    1e-9 of the web's size: a zero-length edge, on which the energy's unit
-    edges are undefined, so every solver step is rejected); all points
+    two neighbouring vertices of a row or a column, or two opposite corners
+    of a quad, that coincide (within 1e-9 of the web's size: a zero-length
+    edge, on which the energy's unit edges are undefined, so every solver
+    step is rejected); all points
     within ``straight_tol`` × size of one line (no surface at all). The
     vertex is named by index i = r·n + c, row and column.
     """
@@ -322,6 +323,20 @@ def check_web(P, name="the web", straight_tol=1e-6):
             raise InputError(
                 f"{name} has a zero-length {what} edge: vertex {r2 * n + c2} (row {r2}, column {c2}) "
                 f"coincides with vertex {r * n + c} (row {r}, column {c}); move or remove it")
+    if m >= 2 and n >= 2:
+        # the W diagonals, of either orientation (the diagonal test comes later):
+        # a quad with two opposite corners on one point has no W edge or no plane
+        for (r0, c0), (r1, c1) in (((0, 0), (1, 1)), ((0, 1), (1, 0))):
+            a = P[r0:m - 1 + r0, c0:n - 1 + c0]
+            b = P[r1:m - 1 + r1, c1:n - 1 + c1]
+            zero = np.linalg.norm(b - a, axis=2) <= tol
+            if zero.any():
+                r, c = np.unravel_index(int(np.argmax(zero)), zero.shape)
+                i, j = (r + r0) * n + c + c0, (r + r1) * n + c + c1
+                raise InputError(
+                    f"{name} has a zero-length diagonal: vertex {j} (row {j // n}, column "
+                    f"{j % n}) coincides with vertex {i} (row {i // n}, column {i % n}), the "
+                    "opposite corner of their quad; move one of them")
     Y = X - X.mean(axis=0)
     axis = np.linalg.eigh(Y.T @ Y)[1][:, -1]  # principal axis (3 x 3: cheap for any web)
     dist = np.linalg.norm(Y - np.outer(Y @ axis, axis), axis=1)

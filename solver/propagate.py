@@ -47,6 +47,9 @@ PLANES_EPS = 1e-3
 LINE_EDGE_COS = 0.95
 #: Largest move of a vertex in one sweep, in units of its edge length.
 MAX_STEP = 1.0
+#: AAG: a start height giving a W edge shorter than this (x the V edge) is
+#: replaced by Eq. 21's equilateral one.
+MIN_W_EDGE = 0.05
 
 
 # --------------------------------------------------------------------------- helpers
@@ -414,6 +417,15 @@ def _aag(v, s, sweeps, damping, start):
         rW[1:] = _height_for_length(f[1:] - v[C[1:] - 1], ell[1:],
                                     np.linalg.norm(v[C[1:] - 1] - s[C[1:] - 2], axis=1))
         r = 0.5 * (rU + rW)
+        # at c = 1 the U-length root can be the previous row's extrapolated
+        # v_0 itself (it lies on L_1, as far from v_1 as s_1 is): a zero-length
+        # W edge v_0 q_1, on which the next solve broke down (curve5: 3e-14 L
+        # when rows were not optimized in between); take Eq. 21's start there
+        qw = f + r[:, None] * ell
+        flat = np.linalg.norm(qw - v[C - 1], axis=1) < MIN_W_EDGE * h
+        if flat.any():
+            proj = np.abs(_dot(ell, bdir))
+            r = np.where(flat, SQRT3_2 * h / np.where(proj > 1e-3, proj, 1.0), r)
     q = np.empty_like(v)
     q[C] = f + r[:, None] * ell
     J = np.arange(2, n - 1)            # columns with both row neighbours

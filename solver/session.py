@@ -241,7 +241,7 @@ class WebSession:
         # the web as it was at the last clean check: later rounds move every
         # row, so the rows kept on a stop must be these, not a truncation of
         # the folded web (which was seen to keep the fold)
-        clean, suspect = self._snapshot(), False
+        clean, suspect, checked = self._snapshot(), False, False
         self.stopped = None
         for k in range(rows):
             t0 = time.perf_counter()
@@ -268,15 +268,22 @@ class WebSession:
                 for rec in self.optimize_steps(st.iterations, rule=rule, tolerance=0.0,
                                                rtol=rtol, min_iterations=GROW_MIN_ITERATIONS):
                     yield ("iteration", rec)
+                if self.status.startswith("breakdown"):
+                    # growing on from a failed solve only piles rows on the
+                    # fault, and the stop then blamed a fold
+                    self._stop("the solver broke down (" + self.status.split(": ", 1)[-1] + ")",
+                               clean, checked)
+                    yield ("stopped", self.stopped)
+                    return
             if (k + 1) % INTERSECTION_CHECK_EVERY == 0 or last:
                 # a fold that the next rounds smooth out is common near the
                 # extrapolated corners early in growth: stop only when it is
                 # still there at the next check (or at the end)
                 fault = self._inner_fault()
                 if fault is None:
-                    clean, suspect = self._snapshot(), False
+                    clean, suspect, checked = self._snapshot(), False, True
                 elif suspect or last:
-                    self._stop(fault, clean)
+                    self._stop(fault, clean, checked)
                     yield ("stopped", self.stopped)
                     return
                 else:
@@ -305,17 +312,24 @@ class WebSession:
             return f"the web folds over near row {q // (n - 1) + 1} (quad {q} is flipped)"
         return None
 
-    def _stop(self, fault, clean):
-        """The web's inner part is faulty (``fault``, from :meth:`_inner_fault`):
-        go back to the web of the last clean check (``clean``, from
-        :meth:`_snapshot`) and say so in ``self.stopped``."""
+    def _stop(self, fault, clean, checked=True):
+        """The web's inner part is faulty (``fault``, from :meth:`_inner_fault`,
+        or a solver breakdown): go back to the web of the last clean check
+        (``clean``, from :meth:`_snapshot`; ``checked`` False: the web growth
+        started from, which no check has seen) and say so in ``self.stopped``."""
         m = self.shape[0]
         self.P, self.aux, self.appro_ids = clean
-        steer = ("adjust the guide curve (its angle and rotation)" if self.guide is not None
-                 else "steer with a guide curve")
-        self.stopped = (f"growth stopped: at {m} rows {fault}; kept the {self.shape[0]} rows of "
-                        f"the last clean check. Change the first strip (side, width, tilt), "
-                        f"{steer} or grow fewer rows")
+        kept = (f"kept the {self.shape[0]} rows of the last clean check" if checked
+                else f"kept the {self.shape[0]} rows growth started from")
+        fixes = ["change the first strip (side, width, tilt)",
+                 "adjust the guide curve (its angle and rotation)" if self.guide is not None
+                 else "steer with a guide curve" if self.kind != "AAG" else None,
+                 "optimize after every row" if self.settings.optimize_every > 1 else None,
+                 "grow fewer rows"]
+        fixes = [x for x in fixes if x]
+        advice = ", ".join(fixes[:-1]) + " or " + fixes[-1]
+        self.stopped = (f"growth stopped: at {m} rows {fault}; {kept}. "
+                        f"{advice[0].upper()}{advice[1:]}")
         self.status = "growth stopped"
 
     def grow(self, rows: int):

@@ -382,3 +382,20 @@ def test_a_jittered_point_of_a_dense_curve_is_no_turn_back_once_resampled():
     curves.check_curve(X, "V_0")
     with pytest.raises(InputError, match="turns back on itself at point 199"):
         DS._read_curve(A, None, "V_0")
+
+
+@pytest.mark.parametrize("corner", [((5, 11), (4, 10)), ((5, 10), (4, 11))])
+def test_check_web_refuses_a_zero_length_diagonal(corner):
+    """A W edge of zero length passed the row and column checks: evaluate
+    printed E_c 1.15 and 89° errors, design rejected every step."""
+    from solver.curves import check_web
+
+    m, n = 10, 14
+    r, c = np.meshgrid(np.arange(m), np.arange(n), indexing="ij")
+    P = np.stack([c * 0.3 + 0.1 * r, r * 0.25, 0.05 * np.sin(c + r)], axis=-1).astype(float)
+    check_web(P)
+    (r1, c1), (r0, c0) = corner
+    P[r1, c1] = P[r0, c0]
+    with pytest.raises(InputError, match=rf"zero-length diagonal: vertex {r1 * n + c1} \(row {r1}, "
+                                         rf"column {c1}\) coincides with vertex {r0 * n + c0}"):
+        check_web(P)

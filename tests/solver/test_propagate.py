@@ -339,3 +339,18 @@ def test_equilateral_start_option():
     e_eq = prediction_error(P, "AAG", 5, aag_start="equilateral")
     e_prev = prediction_error(P, "AAG", 5)
     assert e_prev < 0.1 * e_eq
+
+
+def test_aag_start_height_never_puts_a_w_edge_on_a_point():
+    """At column 1 the U-length start could land exactly on the previous
+    row's extrapolated v_0 (a W edge of 3e-14 L from curve5's first strip),
+    and the next solve broke down when rows were not optimized in between."""
+    V0 = objio.read_curve_obj(ref("curve5.obj"))
+    V0 = V0[0] if isinstance(V0, tuple) else V0
+    P = ST.first_strip(V0, "AAG")
+    L = np.linalg.norm(np.diff(V0, axis=0), axis=1).mean()
+    for _ in range(4):  # propagation only
+        q = PR.propagate_row(P, "AAG")
+        P = np.concatenate([P, q[None]], axis=0)
+        w = np.linalg.norm(P[1:, 1:] - P[:-1, :-1], axis=2)
+        assert w.min() > 1e-3 * L

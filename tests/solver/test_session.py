@@ -150,3 +150,29 @@ def test_negative_counts_are_bad_input():
     with pytest.raises(InputError, match="iterations"):
         OPT.Solver(pb, P).run(2.5)
     assert OPT.Solver(pb, P).run(0).nit == 0
+
+
+def test_growth_stops_and_says_so_when_the_solver_breaks_down(monkeypatch):
+    """A breakdown was recorded in the status and growth went on from the
+    failed state; the stop then blamed a fold ('kept the rows of the last
+    clean check', advice to steer with a guide) and the design exited 0."""
+    from solver import session as SE
+
+    s, _ = DS.build_session(DS.normalize({"kind": "GGG", "curve": analytic_curve(), "rows": 8}))
+
+    def broken(self, *a, **k):
+        self.status = "breakdown: linear solve failed (2-th leading minor not positive definite)"
+        return iter(())
+
+    monkeypatch.setattr(SE.WebSession, "optimize_steps", broken)
+    events = list(s.grow_steps(6))
+    assert events[-1][0] == "stopped"
+    assert s.shape[0] == 2  # back to what growth started from
+    assert ("at 3 rows the solver broke down (linear solve failed (2-th leading minor not "
+            "positive definite)); kept the 2 rows growth started from") in s.stopped
+    assert "steer with a guide curve" in s.stopped and "fold" not in s.stopped
+
+
+def analytic_curve():
+    t = np.linspace(0.0, 1.2, 14)
+    return np.stack([3 * np.sin(t), 3 * (1 - np.cos(t)), 0.4 * t], axis=1)
