@@ -283,9 +283,11 @@ def scripted_drag(op, context):
         return _fail(op, "Drag Web Vertex is interactive: invoke it in a 3D View, or give "
                          "vertex= and target= for a scripted drag")
     t0 = time.perf_counter()
+    E_c0 = float(obj.gridshell.E_c)
     try:
         session = webstate.load_session(obj)
         iso = bool(context.scene.gridshell.isometric) and session.kind == "GGG"
+        P_start = session.P.copy()
         d = DR.Drag(session, op.vertex, [p for p in load_pins(obj) if p != op.vertex],
                     approximate=op.approximate, isometric=iso, iterations=op.iterations)
         d.move(np.array(op.target, float))
@@ -298,7 +300,11 @@ def scripted_drag(op, context):
     webstate.store(obj, session, reset=False)
     webstate.evaluate_and_show(obj, None, time.perf_counter() - t0)
     obj.gridshell.status = "isometric drag" if iso else "drag"
-    op.report({"INFO"}, f"dragged vertex {op.vertex}: " + webstate.summary(obj))
+    # as the interactive drag: a target out of reach gets a warning, not INFO
+    dev = max(ISO.iso_deviation(session.P, P_start).values()) if iso else None
+    warning = broken_web_warning(obj, E_c0, dev)
+    msg = f"dragged vertex {op.vertex}: " + webstate.summary(obj)
+    op.report({"WARNING"} if warning else {"INFO"}, msg + (f"; {warning}" if warning else ""))
     return {"FINISHED"}
 
 

@@ -33,8 +33,11 @@ def in_scene(obj, scene, role: str = "curve") -> None:
     Guide field) keeps it alive in ``bpy.data``: it then evaluates to
     nothing, and the message must say deleted, not empty."""
     if scene is not None and not is_in_scene(obj, scene):
-        raise InputError(f"the {role} '{obj.name}' is not in the scene (deleted?): pick another "
-                         "curve, or link it back into the scene")
+        where = [s.name for s in obj.users_scene]
+        raise InputError(f"the {role} '{obj.name}' is not in the scene "
+                         + (f"(it is in scene {', '.join(repr(w) for w in where)})" if where
+                            else "(deleted?)")
+                         + ": pick another curve, or link it into this scene")
 
 
 def check_scale(obj, M: np.ndarray) -> None:

@@ -128,6 +128,12 @@ def settings_of(obj) -> S.Settings:
         d = json.loads(pg.design) if pg.design else {}
     except json.JSONDecodeError:
         d = {}
+    for key, label in (("lambda_fair", "λ_fair"), ("lambda_appro", "λ_appro"),
+                       ("lambda_guide", "λ_guide"), ("tolerance", "Tolerance")):
+        v = getattr(pg, key)
+        if not np.isfinite(v) or v < 0:  # a script can set NaN; the solver then "converged"
+            raise InputError(f"web '{obj.name}': {label} is {v}: set a number of at least 0 in "
+                             "the Active Web panel")
     w, given = weights_and_given(pg)
     defaults = DS.DEFAULTS
     return S.Settings(kind=pg.kind, iterations=int(pg.iterations), tolerance=float(pg.tolerance),

@@ -33,6 +33,12 @@ def _g(x):
     return f"{float(x):.9g}"
 
 
+def _coord(x):
+    """A coordinate in full precision: 9 digits lost 5 mm at 5.4e6 m (a
+    web placed at map coordinates)."""
+    return repr(float(x))
+
+
 def slats_csv(fab):
     """slats.csv: one line per slat under :data:`SLATS_HEADER`; length, width
     and deviation in scene units, stress in MPa (empty without a material),
@@ -56,7 +62,7 @@ def nodes_csv(fab, P):
         p = X[nd.r, nd.c]
         rows.append(",".join([nd.id, ";".join(nd.slats), ";".join(_g(s) for s in nd.stations),
                               ";".join(f"{a:.6g}" for a in nd.angles), str(nd.r), str(nd.c),
-                              _g(p[0]), _g(p[1]), _g(p[2]), ";".join(nd.shifted)]))
+                              _coord(p[0]), _coord(p[1]), _coord(p[2]), ";".join(nd.shifted)]))
     return "\n".join(rows) + "\n"
 
 

@@ -90,7 +90,9 @@ def _input_value(key, v):
             A = None
         if A is not None and (A.ndim == 3 and A.shape[2] == 3 if web else A.ndim == 2 and A.shape[1] == 3):
             return v if isinstance(v, np.ndarray) else A
-    raise InputError(f"{key} must be a file path (a string), not {_shown(v)}")
+    shape = "(rows, cols, 3)" if web else "(points, 3)"
+    raise InputError(f"{key} must be a file path (a string) or an array of shape {shape}, "
+                     f"not {_shown(v)}")
 
 
 def _whole(key, v):

@@ -306,3 +306,41 @@ def test_build_into_a_linked_active_collection_goes_to_the_scene(tmp_path):
     web = build(curve=make_curve(), kind="GGG")
     assert web.users_collection == (bpy.context.scene.collection,)
     assert (len(bpy.data.objects), len(bpy.data.meshes)) == (n_obj + 2, n_me + 1)  # curve + web
+
+
+def test_a_scripted_drag_out_of_reach_warns_like_the_interactive_one():
+    web = build(curve=make_curve(), kind="GGG")
+    mod = sys.modules[f"{MODULE}.operators.drag_vertex"]
+    op = ReportingStandIn(vertex=40, target=(1e3, 0.0, 0.0), approximate=True, iterations=3)
+    assert mod.scripted_drag(op, bpy.context) == {"FINISHED"}
+    kind, msg = op.reports[-1]
+    assert kind == "WARNING" and "out of reach" in msg
+    bpy.ops.gridshell.reset()
+    op = ReportingStandIn(vertex=40, target=tuple(web_array(web).reshape(-1, 3)[40] + 1e-4),
+                          approximate=True, iterations=3)
+    assert mod.scripted_drag(op, bpy.context) == {"FINISHED"}
+    assert op.reports[-1][0] == "INFO", op.reports
+
+
+def test_a_nan_weight_on_a_web_is_refused_by_name():
+    web = build(curve=make_curve(), kind="GGG")
+    web.gridshell.lambda_fair = float("nan")
+    before = web_array(web).copy()
+    with pytest.raises(RuntimeError, match="λ_fair is nan"):
+        bpy.ops.gridshell.resolve()
+    assert np.array_equal(web_array(web), before)
+
+
+def test_a_curve_in_another_scene_is_named_so():
+    other = bpy.data.scenes.new("Other")
+    cu = make_curve("Far")
+    bpy.context.scene.collection.objects.unlink(cu)
+    other.collection.objects.link(cu)
+    bpy.context.scene.gridshell.curve = cu
+    try:
+        with pytest.raises(RuntimeError, match=r"'Far' is not in the scene \(it is in scene "
+                                               r"'Other'\)"):
+            bpy.ops.gridshell.build_web()
+    finally:
+        bpy.context.scene.gridshell.curve = None
+        bpy.data.scenes.remove(other)

@@ -619,3 +619,11 @@ def test_growth_stopped_message_fits_the_design():
     assert rep["stopped"] and rep["rows"] < 12
     assert "adjust the guide curve" in rep["stopped"]
     assert "steer with a guide curve" not in rep["stopped"]
+
+
+def test_a_wrong_shaped_array_input_names_the_shape_it_needs():
+    with pytest.raises(InputError, match=r"curve must be a file path \(a string\) or an array of "
+                                         r"shape \(points, 3\), not an array of shape \(36, 2\)"):
+        DS.run({"kind": "GGG", "curve": np.zeros((36, 2)), "rows": 4})
+    with pytest.raises(InputError, match=r"shape \(rows, cols, 3\)"):
+        DS.run({"kind": "GGG", "web": np.zeros((5, 6, 2)), "rows": 5})

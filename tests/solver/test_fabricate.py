@@ -481,3 +481,18 @@ def test_trim_beyond_the_web_is_refused_with_the_valid_range(tmp_path):
     r = run(web, "--trim", "V:2:300", "--out", tmp_path / "fab")
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "0..11" in r.stderr
     assert not (tmp_path / "fab").exists()
+
+
+def test_nodes_csv_keeps_full_precision_far_from_the_origin():
+    """Node positions were written with 9 digits: 5 mm off for a web placed
+    at map coordinates (5.4e6 m)."""
+    P = an.cylinder_ggg(10, 12) + np.array([5.4e6, 3.1e5, 120.0])
+    fab = F.fabricate(P, "GGG", width=0.02)
+    rows = cutfiles.nodes_csv(fab, P).splitlines()
+    head = rows[0].split(",")
+    ix, ir, ic = head.index("x"), head.index("row"), head.index("col")
+    for line in rows[1:]:
+        f = line.split(",")
+        r, c = int(f[ir]), int(f[ic])
+        xyz = np.array([float(v) for v in f[ix:ix + 3]])
+        assert np.array_equal(xyz, P[r, c])
