@@ -4,8 +4,6 @@
 solver drag step (:func:`solver.drag.drag_step`); the rest of the web follows."""
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
 import bpy
@@ -14,6 +12,7 @@ from bpy.props import IntProperty
 from ..solver import drag as DR
 from ..solver.errors import InputError
 from . import runner, webmesh, webstate
+from .base import restore_start
 from .drag_vertex import load_pins
 from .runner import error_line
 
@@ -44,8 +43,47 @@ def keep_edits(session, ids, positions=None) -> None:
     session.hold(ids, positions)
 
 
+class NothingMoved(Exception):
+    """No vertex differs from the stored state: nothing to re-solve."""
+
+
+def make_resolve_edits_job(context, iterations: int):
+    """A :class:`runner.Job`: the drag step of Re-solve Keeping Edits, one
+    iteration per step (progress, Esc keeps the best state so far; 20
+    iterations took 9 s on a 100 x 100 web). The web must be in Object Mode."""
+    obj = context.active_object
+    ids, pos = moved_vertices(obj)
+    if ids.size == 0:
+        raise NothingMoved("Re-solve Keeping Edits: no vertex was moved since the last solve "
+                           "(move some in Edit Mode first)")
+    session = webstate.load_session(obj)  # starts from the edited mesh
+    pins = [p for p in load_pins(obj) if p not in set(ids.tolist())]
+    drag = DR.Drag(session, ids, pins, iterations=1)
+
+    def steps():
+        for k in range(iterations):
+            drag.move(pos)
+            yield dict(drag.record, iteration=k + 1)
+
+    def finish(ctx, job):
+        o = job.obj()
+        drag.commit(keep_edits=False)
+        keep_edits(session, ids, pos)
+        session.status = "edits kept"
+        webstate.store(o, session, reset=False)
+        webstate.evaluate_and_show(o, None, job.seconds)
+        o.gridshell.status = "edits kept"
+        d = float(np.linalg.norm(session.P.reshape(-1, 3)[ids] - pos, axis=1).max())
+        job.finish_message = (f"{ids.size} moved vertices kept as targets (within {d:.3g}): "
+                              + webstate.summary(o))
+
+    return runner.Job(obj.name, session, steps(), total=iterations, unit="iteration",
+                      label="Re-solve Keeping Edits", faces=obj.gridshell.faces, finish=finish,
+                      fail=restore_start)  # the mesh keeps the user's edits
+
+
 class GRIDSHELL_OT_resolve_edits(bpy.types.Operator):
-    """Re-solve the active web treating the vertices moved in Edit Mode (G, proportional editing, snapping) as targets"""
+    """Re-solve the active web treating the vertices moved in Edit Mode (G, proportional editing, snapping) as targets (Esc stops and keeps the best state)"""
 
     bl_idname = "gridshell.resolve_edits"
     bl_label = "Re-solve Keeping Edits"
@@ -63,45 +101,59 @@ class GRIDSHELL_OT_resolve_edits(bpy.types.Operator):
         if context.mode not in ("OBJECT", "EDIT_MESH"):
             cls.poll_message_set("Switch to Object Mode or Edit Mode")
             return False
+        linked = webstate.linked_from(obj)
+        if linked:
+            cls.poll_message_set(f"The web is linked from {linked}: make it local to work on it")
+            return False
         if runner.is_running(obj):
             cls.poll_message_set("The solver is working on this web")
             return False
         return True
 
-    def execute(self, context):
-        obj = context.active_object
-        edit = context.mode == "EDIT_MESH"
-        if edit:  # the edits reach the mesh data, and our result the edit mesh, via Object Mode
+    def _start(self, context):
+        """Leave Edit Mode (the edits reach the mesh data, and our result the
+        edit mesh, through Object Mode) and make the job; None after a report."""
+        self._edit = context.mode == "EDIT_MESH"
+        if self._edit:
             bpy.ops.object.mode_set(mode="OBJECT")
         try:
-            return self._run(context, obj)
-        finally:
-            if edit:
-                bpy.ops.object.mode_set(mode="EDIT")
-
-    def _run(self, context, obj):
-        t0 = time.perf_counter()
-        try:
-            ids, pos = moved_vertices(obj)
-            if ids.size == 0:
-                self.report({"WARNING"}, "Re-solve Keeping Edits: no vertex was moved since the last "
-                                         "solve (move some in Edit Mode first)")
-                return {"CANCELLED"}
-            session = webstate.load_session(obj)  # starts from the edited mesh
-            pins = [p for p in load_pins(obj) if p not in set(ids.tolist())]
-            DR.drag_step(session, pins, (ids, pos), iterations=self.iterations)
-            if not np.all(np.isfinite(session.P)):
-                raise InputError("the solver produced non-finite coordinates; nothing was kept")
+            return make_resolve_edits_job(context, self.iterations)
+        except NothingMoved as exc:
+            self.report({"WARNING"}, str(exc))
         except Exception as exc:  # noqa: BLE001 - the mesh keeps the user's edits untouched
             self.report({"ERROR"}, "Re-solve Keeping Edits: " + error_line(exc))
+        self._back_to_edit(context)
+        return None
+
+    def _back_to_edit(self, context):
+        if getattr(self, "_edit", False):
+            obj = context.active_object
+            if obj is not None and obj.mode == "OBJECT":
+                with context.temp_override(active_object=obj, object=obj):
+                    bpy.ops.object.mode_set(mode="EDIT")
+
+    def execute(self, context):
+        job = self._start(context)
+        if job is None:
             return {"CANCELLED"}
-        keep_edits(session, ids, pos)
-        session.status = "edits kept"
-        webmesh.write_coords(obj.data, session.P)
-        webstate.store(obj, session, reset=False)
-        webstate.evaluate_and_show(obj, None, time.perf_counter() - t0)
-        obj.gridshell.status = "edits kept"
-        d = float(np.linalg.norm(session.P.reshape(-1, 3)[ids] - pos, axis=1).max())
-        self.report({"INFO"}, f"{ids.size} moved vertices kept as targets (within {d:.3g}): "
-                              + webstate.summary(obj))
-        return {"FINISHED"}
+        try:
+            return runner.run_sync(self, context, job)
+        finally:
+            self._back_to_edit(context)
+
+    def invoke(self, context, event):
+        job = self._start(context)
+        if job is None:
+            return {"CANCELLED"}
+        if context.window is None:
+            try:
+                return runner.run_sync(self, context, job)
+            finally:
+                self._back_to_edit(context)
+        return runner.start_modal(self, context, job)
+
+    def modal(self, context, event):
+        result = runner.modal_event(self, context, event)
+        if "RUNNING_MODAL" not in result and "PASS_THROUGH" not in result:
+            self._back_to_edit(context)
+        return result

@@ -187,3 +187,29 @@ def test_polish_runs_modally_with_progress_and_esc(one_step_per_event):
     res = drive(cls, op, [TIMER] * 200)
     assert res[-1] == {"FINISHED"} and web.gridshell.E_c <= 1e-8
     assert web.gridshell.status.startswith("polished: moved at most")
+
+
+def test_resolve_keeping_edits_runs_as_a_job(one_step_per_event):
+    """It ran synchronously (9 s without feedback at 100 x 100); now one
+    iteration per step, and Esc keeps the best state with the edit held."""
+    web = build(curve=make_curve(), kind="GGG")
+    co = web_array(web).reshape(-1, 3)
+    target = co[45] + (0.0, 0.0, 0.05)
+    co[45] = target
+    web.data.vertices.foreach_set("co", co.astype(np.float32).ravel())
+    web.data.update()
+    job = ops_module("resolve_edits").make_resolve_edits_job(bpy.context, 20)
+    op = StandIn(job)
+    runner = ops_module("runner")
+    with view3d_override():
+        res = [runner.modal_event(op, bpy.context, TIMER) for _ in range(3)]
+        res.append(runner.modal_event(op, bpy.context, ESC))
+    assert res[:3] == [{"RUNNING_MODAL"}] * 3 and res[-1] == {"FINISHED"}
+    assert job.units == 3
+    assert "moved vertices kept as targets" in op.reports[-1][1]
+    check_consistent(web, 6)
+    assert np.linalg.norm(web_array(web).reshape(-1, 3)[45] - target) < 0.01
+    st = web["gridshell_state"]
+    assert 45 in list(st["appro_ids"])  # held for later rounds
+    with pytest.raises(ops_module("resolve_edits").NothingMoved):
+        ops_module("resolve_edits").make_resolve_edits_job(bpy.context, 20)
