@@ -185,7 +185,9 @@ STATE = LiveState()
 
 
 def live_update(scene, view_layer, depsgraph, now: float | None = None, state: LiveState = STATE):
-    """One Live Guide check for the active web. Returns (status, message):
+    """One Live Guide check for the active web, or for the web whose guide
+    curve is the active object (the guide edited in its Edit Mode, where it
+    must be active). Returns (status, message):
 
     * "off", "no_web", "no_guide", "busy", "unchanged": nothing done;
     * "throttled": the guide changed within :data:`MIN_INTERVAL` of the end
@@ -201,7 +203,9 @@ def live_update(scene, view_layer, depsgraph, now: float | None = None, state: L
         return "off", ""
     obj = view_layer.objects.active
     if not webstate.is_web(obj):
-        return "no_web", ""
+        obj = web_guided_by(obj, scene)
+        if obj is None:
+            return "no_web", ""
     if not has_guide(obj):
         return "no_guide", ""
     if obj.mode != "OBJECT" or runner.is_running(obj):
@@ -273,6 +277,16 @@ def _tick():
     return None
 
 
+def web_guided_by(curve, scene):
+    """The web in ``scene`` whose guide curve is ``curve``, or None."""
+    if curve is None or curve.type != "CURVE":
+        return None
+    for o in scene.objects:
+        if webstate.is_web(o) and has_guide(o) and guide_object(o) == curve:
+            return o
+    return None
+
+
 def _run(scene, view_layer, depsgraph):
     if STATE.busy:
         return
@@ -285,8 +299,7 @@ def _run(scene, view_layer, depsgraph):
         STATE.busy = False
     if msg:
         print(f"Gridshell: {msg}")
-    obj = view_layer.objects.active
-    more = obj is not None and STATE.more.get(obj.name, 0) > 0
+    more = any(v > 0 for v in STATE.more.values())
     if (status == "throttled" or (status == "solved" and more)) \
             and not bpy.app.timers.is_registered(_tick):
         bpy.app.timers.register(_tick, first_interval=MIN_INTERVAL)

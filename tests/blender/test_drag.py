@@ -523,6 +523,26 @@ def test_live_guide_resolves_after_a_guide_edit_throttled(guided, no_handler):
     assert live(LG, state, t + 0.1 + LG.MIN_INTERVAL)[0] == "solved"
 
 
+def test_live_guide_follows_the_guide_while_it_is_the_active_object(guided, no_handler):
+    """Editing the guide makes it the active object (its Edit Mode needs
+    that): Live Guide answered 'no_web' until the web was active again."""
+    LG = no_handler
+    web, g = guided
+    state = LG.LiveState()
+    bpy.context.scene.gridshell.live_guide = True
+    assert live(LG, state, 100.0)[0] == "unchanged"
+    bpy.context.view_layer.objects.active = g
+    P0 = co32(web).copy()
+    g.data.splines[0].points[3].co = (0.86, -0.76, 0.4, 1.0)
+    status, msg = live(LG, state, 101.0)
+    assert status == "solved" and f"'{web.name}'" in msg
+    assert not np.array_equal(co32(web), P0)
+    check_consistent(web, web.gridshell.rows)
+    other = make_curve("Unrelated")
+    bpy.context.view_layer.objects.active = other
+    assert live(LG, state, 102.0)[0] == "no_web"
+
+
 def test_live_guide_with_a_deleted_guide_reports_and_leaves_the_mesh(guided, no_handler):
     LG = no_handler
     web, g = guided
