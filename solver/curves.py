@@ -217,6 +217,15 @@ def check_no_inflection(X, name="curve", reason=None, **kwargs):
     return X
 
 
+def _beyond(x, limit) -> str:
+    """x (> limit) with enough digits to show that it is above the limit."""
+    for digits in (3, 6, 9, 17):
+        t = f"{x:.{digits}g}"
+        if float(t) > limit:
+            return t
+    return repr(x)
+
+
 def check_magnitude(X, name="curve"):
     """InputError unless the finite points X (..., 3) lie within |x| <= MAX_COORD
     and span at least MIN_SIZE (the range the solver computes with)."""
@@ -225,7 +234,7 @@ def check_magnitude(X, name="curve"):
         return
     big = float(np.abs(X).max())
     if big > MAX_COORD:
-        raise InputError(f"{name} has coordinates up to {big:.3g}, beyond the {MAX_COORD:.0e} the "
+        raise InputError(f"{name} has coordinates up to {_beyond(big, MAX_COORD)}, beyond the {MAX_COORD:.0e} the "
                          "solver computes with: rescale it (change the modelling unit)")
     size = float(np.abs(X.max(axis=0) - X.min(axis=0)).max())
     if size == 0:  # not a scale problem: rescaling cannot separate them

@@ -25,6 +25,8 @@ from xml.sax.saxutils import escape
 
 import numpy as np
 
+from .errors import InputError
+
 SLATS_HEADER = "slat,family,type,length,width,deviation,stress,pass"
 NODES_HEADER = "node,slats,stations,angles,row,col,x,y,z,shifted_stations"
 
@@ -87,6 +89,11 @@ def layout(fab):
     anchor (x, y)) in mm, y up, plus the sheet size (W, H) in mm."""
     mm = fab.unit_scale * 1000.0
     gap = max(5.0, fab.width * mm)
+    with np.errstate(over="ignore", invalid="ignore"):  # overflow is refused below
+        return _layout(fab, mm, gap)
+
+
+def _layout(fab, mm, gap):
     y = gap
     items = []
     wmax = 0.0
@@ -102,6 +109,10 @@ def layout(fab):
         items.append((s, O, marks, label))
         wmax = max(wmax, O[:, 0].max())
         y = hi + dy + 1.5 * gap
+    if not np.isfinite(y) or not np.isfinite(wmax):
+        raise InputError(f"the cut sheet does not fit in numbers at a unit scale of "
+                         f"{fab.unit_scale:g} m per unit (coordinates overflow): give the "
+                         "metres per scene unit (--unit-scale, the scene's Unit Scale)")
     return items, (wmax + gap, y)
 
 

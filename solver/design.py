@@ -404,6 +404,8 @@ def polish(session: WebSession, log=None):
     them, as the paper does, until E_c <= tolerance. Yields iteration records."""
     st = session.settings
     w = st.final_weights = OPT.Weights(**vars(st.weights))  # what the last round used
+    if min(session.shape) < 3:
+        return  # a strip has no interior vertex: nothing to polish, no weight to lower
     for rnd in range(POLISH_ROUNDS + 1):
         for rec in session.optimize_steps(st.iterations, rule=None, weights=w):
             yield rec

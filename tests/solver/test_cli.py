@@ -695,3 +695,12 @@ def test_every_option_has_help_with_the_defaults_it_quotes():
     assert DS.DEFAULTS["width-start"] == 1.0 and DS.DEFAULTS["tilt-start"] == 0.0
     out = solver("design", "--help")
     assert out.returncode == 0 and "λ_fair" in out.stdout and "degrees" in out.stdout
+
+
+def test_fabricate_refuses_a_unit_scale_whose_cut_sheet_overflows(tmp_path):
+    """--unit-scale 1e306 wrote inf and nan into slats.svg and slats.dxf, exit 0."""
+    out = tmp_path / "cut"
+    r = solver("fabricate", ref("GGG.obj"), "--cols", 36, "--kind", "GGG", "--unit-scale", "1e306",
+               "--out", out)
+    assert r.returncode == 2 and "overflow" in r.stderr and "Traceback" not in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and not out.exists()

@@ -627,3 +627,12 @@ def test_a_wrong_shaped_array_input_names_the_shape_it_needs():
         DS.run({"kind": "GGG", "curve": np.zeros((36, 2)), "rows": 4})
     with pytest.raises(InputError, match=r"shape \(rows, cols, 3\)"):
         DS.run({"kind": "GGG", "web": np.zeros((5, 6, 2)), "rows": 5})
+
+
+def test_a_two_row_design_does_not_pretend_to_polish():
+    """It logged 'polish: lowered λ_appro …' three times and reported lowered
+    final weights for a strip, which has nothing to optimize."""
+    lines = []
+    s, rep = DS.run({"kind": "GGG", "curve": ref("curve5.obj"), "rows": 2}, log=lines.append)
+    assert not [l for l in lines if l.startswith("polish:")]
+    assert rep["final_weights"] == rep["weights"]
