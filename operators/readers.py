@@ -123,6 +123,12 @@ def read_curve(obj, depsgraph, role: str = "curve", min_points: int = 3):
     data = obj.data
     if len(data.splines) == 0:
         raise InputError(f"curve '{obj.name}' is empty (no splines): draw a curve first")
+    if not getattr(obj.evaluated_get(depsgraph), "is_evaluated", True):
+        # disabled in viewports or in an excluded collection: the depsgraph
+        # leaves it out, so its modifiers and constraints are not applied and
+        # its placement is the one it had when last evaluated
+        notes.append(f"'{obj.name}' is hidden from the viewport or in an excluded collection: "
+                     "its modifiers and constraints are not applied (show it to use them)")
     co, edges, nfaces = _evaluated_curve_mesh(obj, depsgraph)
     if nfaces:
         co, edges, _ = _centerline_mesh(obj)

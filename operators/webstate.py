@@ -341,7 +341,7 @@ def evaluate_and_show(obj, session=None, seconds=None) -> S.Evaluation:
     if seconds is not None:
         pg.seconds = float(seconds)
     webmesh.write_errors(obj.data, ev.vertex_error)
-    notes = [intersection_warning(P), precision_warning(obj, P, ev)]
+    notes = [intersection_warning(P), precision_warning(obj, P, ev), transform_warning(obj)]
     if session is not None and getattr(session, "stopped", None):
         notes.append(session.stopped)
     set_own_warnings(pg, notes)
@@ -350,7 +350,7 @@ def evaluate_and_show(obj, session=None, seconds=None) -> S.Evaluation:
 
 #: Prefixes of the warnings :func:`evaluate_and_show` owns in ``pg.warning``
 #: (others, e.g. the guide's, are kept).
-OWN_WARNINGS = ("self-intersection:", "growth stopped:", "single precision:")
+OWN_WARNINGS = ("self-intersection:", "growth stopped:", "single precision:", "transform:")
 
 #: A web whose float32 rounding (its largest coordinate x 2^-24) exceeds
 #: this fraction of its mean edge is checked (:func:`precision_warning`):
@@ -390,6 +390,22 @@ def precision_warning(obj, P32, ev) -> str:
             f"its mean edge), where Blender's float32 mesh coordinates raise its angle errors to "
             f"{a32:.3g}° (the stored double-precision web, which Export Web OBJ and the "
             f"fabrication outputs use: {a64:.3g}°); model it near the world origin")
+
+
+def transform_warning(obj) -> str:
+    """The warning for a web object whose transform is not a similarity
+    (non-uniform scale or shear), else "". The solver and the panel work on
+    the mesh as it is; Export Web OBJ and the fabrication outputs take world
+    coordinates, where such a transform changes the angles (a scale of
+    (1, 1, 2) turned 0.03° into 10°)."""
+    A = np.array(obj.matrix_world)[:3, :3]
+    G = A.T @ A
+    s2 = float(np.trace(G)) / 3.0
+    if s2 <= 0 or np.abs(G - s2 * np.eye(3)).max() <= 1e-6 * s2:
+        return ""
+    return ("transform: the web object's scale is not uniform (or it is sheared), so the exported "
+            "web (world coordinates) is not the web shown here: apply the scale (Ctrl+A) and "
+            "Re-solve, or clear it")
 
 
 def intersection_warning(P) -> str:

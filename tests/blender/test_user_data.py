@@ -344,3 +344,32 @@ def test_a_curve_in_another_scene_is_named_so():
     finally:
         bpy.context.scene.gridshell.curve = None
         bpy.data.scenes.remove(other)
+
+
+def test_a_curve_left_out_of_the_depsgraph_gets_a_note():
+    """A curve disabled in viewports is not evaluated: its modifiers were
+    silently ignored."""
+    cu = make_curve()
+    mod = cu.modifiers.new("Wave", "WAVE") if hasattr(cu, "modifiers") else None
+    cu.hide_viewport = True
+    bpy.context.view_layer.update()
+    web = build(curve=cu, kind="GGG")
+    assert "hidden from the viewport or in an excluded collection" in web.gridshell.warning
+    cu.hide_viewport = False
+    bpy.context.view_layer.update()
+    web2 = build(curve=cu, kind="GGG")
+    assert "hidden from the viewport" not in web2.gridshell.warning
+    assert mod is not None
+
+
+def test_a_non_uniform_scale_on_a_web_is_warned_about():
+    web = build(curve=make_curve(), kind="GGG")
+    assert "transform:" not in web.gridshell.warning
+    web.scale = (1.0, 1.0, 2.0)
+    bpy.context.view_layer.update()
+    assert bpy.ops.gridshell.optimize(iterations=1) == {"FINISHED"}
+    assert "transform: the web object's scale is not uniform" in web.gridshell.warning
+    web.scale = (2.0, 2.0, 2.0)  # a similarity: angles are the same in world space
+    bpy.context.view_layer.update()
+    assert bpy.ops.gridshell.optimize(iterations=1) == {"FINISHED"}
+    assert "transform:" not in web.gridshell.warning
