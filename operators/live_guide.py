@@ -118,7 +118,10 @@ def fresh_guide(obj, session, depsgraph, angle: float = 0.0, rotation: float = 0
         # V_0's end metres towards it
         size = float(np.linalg.norm(V0.max(axis=0) - V0.min(axis=0)))
         d = float(np.linalg.norm(G[0] - V0[col]))
-        if d > GUIDE_START_TOL * size:
+        # where the guide started when last used: a drag of V_0's end (with
+        # the approximation off) moves V_0, not the guide
+        d_old = float(np.linalg.norm(G[0] - session.guide.points[0]))
+        if min(d, d_old) > GUIDE_START_TOL * size:
             raise InputError(
                 f"the guide curve '{gob.name}' starts {d:.4g} from the end of V_0 of web "
                 f"'{obj.name}' (the web or the guide was moved): move the guide's first point "

@@ -8,7 +8,10 @@ smooth shading, seams and sharp edges, vertex group weights, the user's own
 attributes. :func:`capture` reads them before, :func:`restore` writes them
 back after, on the vertices, edges, faces and face corners that both webs
 have (rows stay where they are: growth appends rows after the last one, a
-Reset to fewer rows drops the last ones). New elements get the defaults.
+Reset to fewer rows drops the last ones): vertices by index, edges by their
+two vertices, faces by their vertex sets and corners by (face, vertex), so
+a reordering of faces or corners (Flip Normals, Sort Elements) is followed.
+New elements get the defaults.
 """
 from __future__ import annotations
 
@@ -39,7 +42,8 @@ class UserData:
         self.m, self.n, self.faces = m, n, faces
         self.attrs, self.groups = [], []
         self.seams = self.edges = None
-        self.active_uv = None
+        self.active_uv = self.render_uv = None
+        self.corner_vert = self.loop_start = self.loop_total = None
 
     def __bool__(self):
         return bool(self.attrs or self.groups or (self.seams is not None and self.seams.any()))
@@ -54,17 +58,23 @@ def _owner(me):
     return None
 
 
-def capture(me, n: int, faces: str, face_count) -> UserData | None:
-    """Read the user's data of mesh ``me`` if it holds a web grid with ``n``
-    columns (vertex count a multiple of n, ``face_count(m)`` faces);
-    None otherwise (nothing to map)."""
+def capture(me, n: int, faces: str) -> UserData | None:
+    """Read the user's data of mesh ``me`` if it holds a web of ``n`` columns
+    (vertex count a multiple of n); None otherwise (nothing to map). Faces
+    and corners are mapped later by their vertices, not their indices (a
+    Flip Normals or Sort Elements reorders them)."""
     nv = len(me.vertices)
     if n <= 0 or nv == 0 or nv % n:
         return None
     m = nv // n
-    if len(me.polygons) != face_count(m):
-        return None
     ud = UserData(m, n, faces)
+    nl = len(me.loops)
+    ud.corner_vert = np.empty(nl, dtype=np.int64)
+    me.loops.foreach_get("vertex_index", ud.corner_vert)
+    ud.loop_start = np.empty(len(me.polygons), dtype=np.int64)
+    me.polygons.foreach_get("loop_start", ud.loop_start)
+    ud.loop_total = np.empty(len(me.polygons), dtype=np.int64)
+    me.polygons.foreach_get("loop_total", ud.loop_total)
     for a in me.attributes:
         if a.name in _SKIP or a.name.startswith(_OURS) or a.name.startswith("."):
             continue
@@ -84,6 +94,9 @@ def capture(me, n: int, faces: str, face_count) -> UserData | None:
     ud.seams = seams
     if me.uv_layers.active is not None:
         ud.active_uv = me.uv_layers.active.name
+    for uv in me.uv_layers:
+        if uv.active_render:
+            ud.render_uv = uv.name
     obj = _owner(me)
     if obj is not None and len(obj.vertex_groups):
         w = np.full((len(obj.vertex_groups), nv), np.nan)
@@ -94,17 +107,68 @@ def capture(me, n: int, faces: str, face_count) -> UserData | None:
     return ud
 
 
-def _face_map(ud: UserData, m1: int):
-    """Old face index -> new face index (-1: gone) for a grid going from
-    ud.m to m1 rows (triangles: all first halves, then all second halves)."""
-    n = ud.n
-    q0, q1 = (ud.m - 1) * (n - 1), (m1 - 1) * (n - 1)
-    if ud.faces == "TRIS":
-        f = np.arange(2 * q0)
-        h, q = np.divmod(f, q0)
-        return np.where(q < q1, h * q1 + q, -1)
-    q = np.arange(q0)
-    return np.where(q < q1, q, -1)
+def _face_vertices(corner_vert, loop_start, loop_total):
+    """(F, 4) sorted vertex ids per face (-1 padding for triangles); faces
+    that are neither triangles nor quads get -2 everywhere (unmatched)."""
+    F = len(loop_start)
+    V = np.full((F, 4), -2, dtype=np.int64)
+    for k in (3, 4):
+        sel = loop_total == k
+        if sel.any():
+            idx = loop_start[sel, None] + np.arange(k)
+            V[sel] = -1
+            V[sel, :k] = np.sort(corner_vert[idx], axis=1)
+    return V
+
+
+def _face_keys(old_V, new_V):
+    """Integer keys of the rows of old_V and new_V (equal rows, equal keys;
+    -1 for unmatched faces)."""
+    both = np.concatenate([old_V, new_V])
+    _, inv = np.unique(both, axis=0, return_inverse=True)
+    inv = inv.ravel().astype(np.int64)
+    inv[both[:, 0] == -2] = -1
+    return inv[: len(old_V)], inv[len(old_V):]
+
+
+def _lookup(old_keys, new_keys):
+    """For every old key, the index of the same key among new_keys or -1."""
+    if len(new_keys) == 0:
+        return np.full(len(old_keys), -1)
+    order = np.argsort(new_keys)
+    pos = np.clip(np.searchsorted(new_keys[order], old_keys), 0, len(new_keys) - 1)
+    hit = (new_keys[order][pos] == old_keys) & (old_keys >= 0)
+    return np.where(hit, order[pos], -1)
+
+
+def _face_of_corner(loop_start, loop_total, n_corners):
+    """(n_corners,) the face each corner belongs to (-1: none)."""
+    out = np.full(n_corners, -1, dtype=np.int64)
+    faces = np.repeat(np.arange(len(loop_start)), loop_total)
+    offs = np.arange(len(faces)) - np.repeat(np.cumsum(loop_total) - loop_total, loop_total)
+    out[np.repeat(loop_start, loop_total) + offs] = faces
+    return out
+
+
+def _corner_map(ud: UserData, me, nv):
+    """(old face -> new face, old corner -> new corner), -1 where gone: faces
+    by their vertex sets, corners by (face, vertex)."""
+    cv = np.empty(len(me.loops), dtype=np.int64)
+    me.loops.foreach_get("vertex_index", cv)
+    ls = np.empty(len(me.polygons), dtype=np.int64)
+    me.polygons.foreach_get("loop_start", ls)
+    lt = np.empty(len(me.polygons), dtype=np.int64)
+    me.polygons.foreach_get("loop_total", lt)
+    nvk = max(nv, ud.m * ud.n)
+    k_old, k_new = _face_keys(_face_vertices(ud.corner_vert, ud.loop_start, ud.loop_total),
+                              _face_vertices(cv, ls, lt))
+    fmap = _lookup(k_old, k_new)
+    # corner key: (new face index, vertex)
+    new_key = _face_of_corner(ls, lt, len(cv)) * (nvk + 1) + cv
+    old_face_of = _face_of_corner(ud.loop_start, ud.loop_total, len(ud.corner_vert))
+    f_new = np.where(old_face_of >= 0, fmap[np.maximum(old_face_of, 0)], -1)
+    old_key = np.where(f_new >= 0, f_new * (nvk + 1) + ud.corner_vert, -1)
+    return fmap, _lookup(old_key, new_key)
 
 
 def _edge_map(old_edges, new_edges, nv):
@@ -128,9 +192,7 @@ def restore(me, ud: UserData | None, m1: int) -> None:
     n = ud.n
     nv = m1 * n
     vmap = np.where(np.arange(ud.m * n) < nv, np.arange(ud.m * n), -1)
-    fmap = _face_map(ud, m1)
-    k = 3 if ud.faces == "TRIS" else 4
-    lmap = (np.where(fmap[:, None] >= 0, fmap[:, None] * k + np.arange(k), -1)).ravel()
+    fmap, lmap = _corner_map(ud, me, nv)
     ne = len(me.edges)
     ed = np.empty(ne * 2, dtype=np.int64)
     me.edges.foreach_get("vertices", ed)
@@ -146,8 +208,10 @@ def restore(me, ud: UserData | None, m1: int) -> None:
         out = np.zeros((count, width), dtype=dtype)
         if data_type == "FLOAT_COLOR" or data_type == "BYTE_COLOR":
             out[:] = 1.0  # Blender's default colour: white
-        keep = mp[: len(vals)] >= 0
-        out[mp[: len(vals)][keep]] = vals[keep]
+        if len(mp) != len(vals):
+            continue  # the captured layer does not match its domain: leave it
+        keep = mp >= 0
+        out[mp[keep]] = vals[keep]
         attr.data.foreach_set(field, out.ravel())
     if ud.seams is not None and ud.seams.any():
         seams = np.zeros(ne, dtype=bool)
@@ -156,6 +220,8 @@ def restore(me, ud: UserData | None, m1: int) -> None:
         me.edges.foreach_set("use_seam", seams)
     if ud.active_uv is not None and ud.active_uv in me.uv_layers:
         me.uv_layers.active = me.uv_layers[ud.active_uv]
+    if ud.render_uv is not None and ud.render_uv in me.uv_layers:
+        me.uv_layers[ud.render_uv].active_render = True
     if ud.groups:
         obj = _owner(me)
         if obj is not None:

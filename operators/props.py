@@ -132,8 +132,9 @@ class GridshellWeb(bpy.types.PropertyGroup):
     iterations: IntProperty(name="Iterations", default=20, min=0, soft_max=1000,
                             description="Solver iterations per optimization round")
     tolerance: FloatProperty(name="Tolerance", default=1e-5, min=0.0, precision=8, step=0.0001,
-                             description="Propagate and Optimize stop when E_c is at most this "
-                                         "(0: run every iteration)")
+                             description="Optimize stops when E_c is at most this (0: run every "
+                                         "iteration); Propagate's rounds run until the energy "
+                                         "settles (0: every iteration)")
     lambda_fair: _weight_props("This web: ")["lambda_fair"]
     lambda_appro: _weight_props("This web: ")["lambda_appro"]
     lambda_guide: _weight_props("This web: ")["lambda_guide"]

@@ -52,6 +52,8 @@ def make_resolve_edits_job(context, iterations: int):
     iteration per step (progress, Esc keeps the best state so far; 20
     iterations took 9 s on a 100 x 100 web). The web must be in Object Mode."""
     obj = context.active_object
+    webstate.check_writable(obj)
+    webstate.follow_whole_moves(obj)  # a move of the whole web is no edit of every vertex
     ids, pos = moved_vertices(obj)
     if ids.size == 0:
         raise NothingMoved("Re-solve Keeping Edits: no vertex was moved since the last solve "
@@ -114,6 +116,9 @@ class GRIDSHELL_OT_resolve_edits(bpy.types.Operator):
         """Leave Edit Mode (the edits reach the mesh data, and our result the
         edit mesh, through Object Mode) and make the job; None after a report."""
         self._edit = context.mode == "EDIT_MESH"
+        obj = context.active_object
+        self._web_key = runner.object_key(obj) if obj is not None else None
+        self._web_name = obj.name if obj is not None else None
         if self._edit:
             bpy.ops.object.mode_set(mode="OBJECT")
         try:
@@ -126,9 +131,11 @@ class GRIDSHELL_OT_resolve_edits(bpy.types.Operator):
         return None
 
     def _back_to_edit(self, context):
-        if getattr(self, "_edit", False):
-            obj = context.active_object
-            if obj is not None and obj.mode == "OBJECT":
+        """Back to Edit Mode on the web (not on whatever the user made active
+        meanwhile), if the operator started there."""
+        if getattr(self, "_edit", False) and self._web_key is not None:
+            obj = runner.find_object(self._web_key, self._web_name)
+            if obj is not None and obj.mode == "OBJECT" and obj == context.view_layer.objects.active:
                 with context.temp_override(active_object=obj, object=obj):
                     bpy.ops.object.mode_set(mode="EDIT")
 

@@ -53,11 +53,17 @@ def write_geometry(me, P: np.ndarray, faces: str = "TRIS") -> None:
     (:mod:`mesh_user_data`)."""
     P = np.asarray(P, dtype=np.float64)
     m, n = P.shape[:2]
-    kept = UD.capture(me, n, faces, lambda k: len(face_array(k, n, faces)) if k >= 2 else -1)
+    try:
+        kept = UD.capture(me, n, faces)
+    except Exception:  # noqa: BLE001 - the user's extras must never block the web
+        kept = None
     me.clear_geometry()
     write_mesh(me, P.reshape(-1, 3), face_array(m, n, faces))
     write_family_attributes(me, n)
-    UD.restore(me, kept, m)
+    try:
+        UD.restore(me, kept, m)
+    except Exception as exc:  # noqa: BLE001
+        print(f"Gridshell: could not restore the mesh's own data: {exc}")
 
 
 def family_masks(edges: np.ndarray, n: int) -> dict:
@@ -236,6 +242,16 @@ def owned_collection(context, web, name, mark, key):
                     remove_object(o)
             if not _in_scene(coll, context.scene):
                 output_parent(context, web).children.link(coll)
+            return coll
+    for coll in bpy.data.collections:
+        # made before the pointers existed (the web's name only): adopt it
+        # and replace its unstamped objects, as that version did
+        if (coll.library is None and coll.get(key) is None and coll.get(mark) == web.name
+                and coll.name.startswith(name)):
+            for o in list(coll.objects):
+                if o.get(key) is None and o.get(mark) == web.name:
+                    remove_object(o)
+            mark_ours(coll, key, mark, web)
             return coll
     coll = bpy.data.collections.new(name)
     mark_ours(coll, key, mark, web)

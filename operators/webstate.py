@@ -174,16 +174,15 @@ def check_writable(obj) -> None:
 
 
 def similarity(X, Y):
-    """The rotation R, scale s and translation t that best map points X
-    (N, 3) onto Y (least squares, Umeyama 1991), and the largest distance
-    left: (s, R, t, residual). R is a proper rotation (det +1) or None when
-    only a reflection fits."""
+    """The orthogonal map R (a rotation, or a reflection: a mirrored web is
+    as much a web), scale s and translation t that best map points X (N, 3)
+    onto Y (least squares, orthogonal Procrustes), and the largest distance
+    left: (s, R, t, residual). For a flat web both a rotation and a
+    reflection fit; either serves, since the web's conditions are dot
+    products, which both keep."""
     mx, my = X.mean(axis=0), Y.mean(axis=0)
     A, B = X - mx, Y - my
     U, S, Vt = np.linalg.svd(A.T @ B)
-    d = np.sign(np.linalg.det(Vt.T @ U.T))
-    if d < 0:
-        return 1.0, None, None, np.inf
     R = Vt.T @ U.T
     var = float((A * A).sum())
     s = float(S.sum() / var) if var > 0 else 1.0
@@ -215,9 +214,10 @@ def follow_whole_moves(obj) -> bool:
         return False
     s, R, t, res = similarity(P, co)
     size = float(np.linalg.norm(co.max(axis=0) - co.min(axis=0)))
-    # the mesh's float32 rounding, at the size and distance of the web
-    tol = 1e-5 * size + 8 * np.finfo(np.float32).eps * float(np.abs(co).max())
-    if R is None or res > tol:
+    # float32 rounding of the moved mesh only: a larger tolerance took a small
+    # genuine edit of one vertex (1e-5 of the web) for part of a whole move
+    tol = 16 * np.finfo(np.float32).eps * float(np.abs(co).max()) + 1e-9 * size
+    if res > tol:
         return False  # an edit of some vertices: the operators take it as such
     new = {}
     for key in _POSITION_KEYS:
@@ -226,6 +226,12 @@ def follow_whole_moves(obj) -> bool:
     for key in _AUX_KEYS:
         if key in st:
             new[key] = (_arr(st, key).reshape(-1, 3) @ R.T).reshape(-1)
+    # the positions as the mesh shows them where their float32 rounding
+    # differs (by an ulp), so that the next comparison sees no edit
+    Pn = new["P"].reshape(-1, 3)
+    off = np.any(Pn.astype(np.float32) != co.astype(np.float32), axis=1)
+    Pn[off] = co[off]
+    new["P"] = Pn.reshape(-1)
     for key, v in new.items():
         st[key] = v
     st["L"] = float(st["L"]) * s

@@ -312,12 +312,15 @@ def polish_steps(session, iterations: int = POLISH_ITERATIONS,
         raise InputError(f"Polish follows isometric editing of GGG webs; this web is {session.kind}")
     if iterations < 0:
         raise InputError(f"polish iterations must be >= 0, not {iterations}")
-    return _polish_steps(session, iterations, tolerance, weights, report)
-
-
-def _polish_steps(session, iterations, tolerance, weights, report):
     P0 = session.P.copy()
     Ec0 = EN.evaluate(P0, session.kind).E_c
+    if report is not None:  # filled now: closed before its first step, it has no finally
+        report.update({"E_c_before": float(Ec0), "E_c": float(Ec0), "max_displacement": 0.0,
+                       "max_displacement_rel": 0.0, "iterations": 0, "status": ""})
+    return _polish_steps(session, iterations, tolerance, weights, report, P0, Ec0)
+
+
+def _polish_steps(session, iterations, tolerance, weights, report, P0, Ec0):
     session.aux = None  # positions moved: auxiliaries from the geometry
     it0 = session.iterations
     try:

@@ -271,8 +271,8 @@ class WebSession:
                 if self.status.startswith("breakdown"):
                     # growing on from a failed solve only piles rows on the
                     # fault, and the stop then blamed a fold
-                    self._stop("the solver broke down (" + self.status.split(": ", 1)[-1] + ")",
-                               clean, checked)
+                    why = self.status.split(": ", 1)[-1].removesuffix("; kept the best state")
+                    self._stop(f"the solver broke down ({why})", clean, checked)
                     yield ("stopped", self.stopped)
                     return
             if (k + 1) % INTERSECTION_CHECK_EVERY == 0 or last:

@@ -373,3 +373,128 @@ def test_a_non_uniform_scale_on_a_web_is_warned_about():
     bpy.context.view_layer.update()
     assert bpy.ops.gridshell.optimize(iterations=1) == {"FINISHED"}
     assert "transform:" not in web.gridshell.warning
+
+
+def test_user_data_follows_flipped_normals_and_a_repaired_topology():
+    """Faces and corners were mapped by index: after Flip Normals 260 of 390
+    UV corners moved to other vertices; a Reset repairing a mesh with another
+    corner count raised IndexError half way through the rebuild."""
+    web = build(curve=make_curve(), kind="GGG")
+    me = web.data
+    uv = me.uv_layers.new(name="MyUV")
+    cv = np.empty(len(me.loops), np.int64)
+    me.loops.foreach_get("vertex_index", cv)
+    per_vertex = np.stack([cv * 0.01, cv * 0.02], axis=1).astype(np.float32)  # uv of its vertex
+    uv.data.foreach_set("uv", per_vertex.ravel())
+    with bpy.context.temp_override(active_object=web, object=web):
+        bpy.ops.object.mode_set(mode="EDIT")
+        bpy.ops.mesh.select_all(action="SELECT")
+        bpy.ops.mesh.flip_normals()
+        bpy.ops.object.mode_set(mode="OBJECT")
+    assert bpy.ops.gridshell.propagate(rows=1) == {"FINISHED"}
+    cv = np.empty(len(me.loops), np.int64)
+    me.loops.foreach_get("vertex_index", cv)
+    got = np.empty(2 * len(me.loops), np.float32)
+    me.uv_layers["MyUV"].data.foreach_get("uv", got)
+    got = got.reshape(-1, 2)
+    old = cv < 6 * 14
+    old_faces = np.repeat(np.arange(len(me.polygons)), 3)
+    # corners of faces within the old rows carry their vertex's uv
+    in_old = np.zeros(len(me.polygons), bool)
+    vs = cv.reshape(-1, 3)
+    in_old[(vs < 6 * 14).all(axis=1)] = True
+    sel = in_old[old_faces] & old
+    assert sel.sum() == 2 * 13 * 5 * 3
+    assert np.allclose(got[sel], np.stack([cv[sel] * 0.01, cv[sel] * 0.02], axis=1), atol=1e-6)
+    # another corner count with the same vertex and face counts: Reset repairs it
+    bpy.ops.gridshell.reset()
+    with bpy.context.temp_override(active_object=web, object=web):
+        bpy.ops.object.mode_set(mode="EDIT")
+        bpy.ops.mesh.select_all(action="DESELECT")
+        bpy.ops.object.mode_set(mode="OBJECT")
+    me.polygons[0].select = True
+    with bpy.context.temp_override(active_object=web, object=web):
+        bpy.ops.object.mode_set(mode="EDIT")
+        bpy.ops.mesh.delete(type="ONLY_FACE")
+        bpy.ops.mesh.select_all(action="DESELECT")
+        bpy.ops.object.mode_set(mode="OBJECT")
+    assert len(me.polygons) == 2 * 13 * 5 - 1
+    assert bpy.ops.gridshell.reset() == {"FINISHED"}
+    check_consistent(web, 6)
+    assert "MyUV" in me.uv_layers
+
+
+def test_moves_of_flat_and_mirrored_webs_are_followed_and_tiny_edits_are_edits():
+    mod = sys.modules[f"{MODULE}.operators.webstate"]
+    rng = np.random.default_rng(5)
+    X = rng.standard_normal((40, 3))
+    X[:, 2] = 0.0  # flat: a rotation and a reflection fit alike
+    for k in range(20):
+        Q, _ = np.linalg.qr(rng.standard_normal((3, 3)))
+        Y = 1.7 * X @ Q.T + rng.standard_normal(3) * 100
+        s, R, t, res = mod.similarity(X, Y)
+        assert res < 1e-9 and s == pytest.approx(1.7)
+    web = build(curve=make_curve(), kind="GGG")
+    P0 = stored_P(web).reshape(-1, 3)
+    web.scale = (-1.0, 1.0, 1.0)  # a mirror, then applied
+    bpy.context.view_layer.update()
+    with bpy.context.temp_override(active_object=web, selected_editable_objects=[web],
+                                   selected_objects=[web], object=web):
+        bpy.ops.object.transform_apply(location=False, rotation=False, scale=True)
+    mirrored = P0 * (-1.0, 1.0, 1.0)
+    assert mod.follow_whole_moves(web)
+    assert np.abs(stored_P(web).reshape(-1, 3) - mirrored).max() < 1e-5
+    # Re-solve Keeping Edits sees no edit in a whole move
+    with pytest.raises(sys.modules[f"{MODULE}.operators.resolve_edits"].NothingMoved):
+        sys.modules[f"{MODULE}.operators.resolve_edits"].make_resolve_edits_job(bpy.context, 5)
+    assert bpy.ops.gridshell.resolve() == {"FINISHED"}
+    assert np.abs(web_array(web).reshape(-1, 3)[:14] - mirrored[:14]).max() < 1e-3
+    assert max(web.gridshell.angle_max) < 0.5
+    # a one-vertex edit of 1e-5 of the web's size is an edit, not a move
+    co = web_array(web).reshape(-1, 3)
+    size = np.linalg.norm(co.max(0) - co.min(0))
+    co[40] += (0.0, 0.0, 1e-5 * size)
+    web.data.vertices.foreach_set("co", co.astype(np.float32).ravel())
+    web.data.update()
+    assert not mod.follow_whole_moves(web)
+
+
+def test_esc_before_polishs_first_step_stops_cleanly():
+    web = build(curve=make_curve(), kind="GGG")
+    job = sys.modules[f"{MODULE}.operators.polish"].make_polish_job(bpy.context, 10, 1e-9)
+    op = ReportingStandIn(_job=job, _timer=None)
+    res = _drive(bpy.types.GRIDSHELL_OT_polish, op, [ESC])
+    assert res == [{"FINISHED"}], op.reports
+    assert op.reports[-1][1].startswith("Stopped: Polished in 0 iterations")
+
+
+def test_resolve_keeps_a_guide_when_v0s_end_was_dragged():
+    """The guide-start check compared with V_0's end only: a drag of that
+    end (approximation off) made Re-solve refuse the unmoved guide."""
+    guide = make_curve("Guide", pts=GUIDE)
+    web = build(curve=make_curve(), guide=guide, kind="AGG")
+    mod = sys.modules[f"{MODULE}.operators.webstate"]
+    st = web["gridshell_state"]
+    P = np.array(st["P"].to_list()).reshape(-1, 3)
+    size = np.linalg.norm(P[:14].max(0) - P[:14].min(0))
+    co = web_array(web).reshape(-1, 3)
+    col = int(st["guide_column"])
+    co[col] += (0.0, 0.05 * size, 0.0)  # V_0's guided end moved by 5 % of V_0
+    web.data.vertices.foreach_set("co", co.astype(np.float32).ravel())
+    web.data.update()
+    assert not mod.follow_whole_moves(web)
+    assert bpy.ops.gridshell.resolve() == {"FINISHED"}
+
+
+def test_slats_from_before_the_pointers_are_adopted_not_duplicated():
+    web = build(curve=make_curve(), kind="GGG")
+    _extract(web)
+    coll = bpy.data.collections["Arc Web Slats"]
+    for idb in [coll, *coll.objects]:  # as the earlier version left them
+        for k in ("gridshell_slats_web", "gridshell_own_name"):
+            del idb[k]
+    _extract(web)
+    assert [c.name for c in bpy.data.collections if c.name.startswith("Arc Web Slats")] == \
+        ["Arc Web Slats"]
+    assert sorted(o.name for o in coll.objects) == ["Arc Web Slats U", "Arc Web Slats V",
+                                                    "Arc Web Slats W"]

@@ -161,7 +161,9 @@ def test_growth_stops_and_says_so_when_the_solver_breaks_down(monkeypatch):
     s, _ = DS.build_session(DS.normalize({"kind": "GGG", "curve": analytic_curve(), "rows": 8}))
 
     def broken(self, *a, **k):
-        self.status = "breakdown: linear solve failed (2-th leading minor not positive definite)"
+        # as optimize_steps sets it after Solver.iterate's breakdown
+        self.status = ("breakdown: linear solve failed (2-th leading minor not positive definite)"
+                       "; kept the best state")
         return iter(())
 
     monkeypatch.setattr(SE.WebSession, "optimize_steps", broken)
@@ -171,6 +173,7 @@ def test_growth_stops_and_says_so_when_the_solver_breaks_down(monkeypatch):
     assert ("at 3 rows the solver broke down (linear solve failed (2-th leading minor not "
             "positive definite)); kept the 2 rows growth started from") in s.stopped
     assert "steer with a guide curve" in s.stopped and "fold" not in s.stopped
+    assert "kept the best state" not in s.stopped  # it contradicted "kept the 2 rows"
 
 
 def analytic_curve():
