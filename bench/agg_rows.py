@@ -54,7 +54,6 @@ VARIANTS = {
     "lambda-fair 1e-3": {"lambda-fair": 1e-3},
     "lambda-guide 0.01": {"lambda-guide": 0.01},
     "lambda-guide 1": {"lambda-guide": 1.0},
-    "guide angle 70": {"guide-angle": 70.0},
     "approximate strip": {"approximate": "strip"},
     "paper strip, angle 70": {"strip": "AGG.obj", "cols": 36, "diagonal": "mirrored",
                               "guide-angle": 70.0},
