@@ -116,8 +116,8 @@ def make_build_job(context, faces=None):
     def steps():
         yield from session.grow_steps(grow)
         if d["iterations"] > 0:
-            for rec in DS.polish(session):
-                yield ("iteration", rec)
+            for rec in DS.polish(session, setup_marker=True):
+                yield ("setup", 0) if rec is None else ("iteration", rec)
         if info.get("reversed"):
             notes.append("V_0 was reversed so the guide leans with its column")
 

@@ -21,7 +21,7 @@ def make_polish_job(context, iterations: int, tolerance: float):
     obj = active_web(context)
     session = webstate.load_session(obj)
     rep = {}
-    steps = ISO.polish_steps(session, iterations, tolerance, report=rep)
+    steps = ISO.polish_steps(session, iterations, tolerance, report=rep, setup_marker=True)
 
     def finish(ctx, job):
         o = job.obj()

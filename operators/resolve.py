@@ -17,8 +17,9 @@ def make_resolve_job(context):
     def steps():
         # tolerance 0: optimize the total energy with the (possibly changed)
         # weights until it stalls, even when E_c is already below tolerance
-        for rec in session.optimize_steps(obj.gridshell.iterations, tolerance=0.0):
-            yield ("iteration", rec)
+        for rec in session.optimize_steps(obj.gridshell.iterations, tolerance=0.0,
+                                          setup_marker=True):
+            yield ("setup", 0) if rec is None else ("iteration", rec)
 
     def finish(ctx, job):
         o = job.obj()

@@ -98,6 +98,8 @@ class Job:
     # -------------------------------------------------------------- stepping
     def _count(self, item):
         self.steps_taken += 1
+        if item is None:  # a solver set up (optimize_steps' setup marker)
+            return
         if isinstance(item, tuple):
             what, val = item
         else:

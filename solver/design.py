@@ -398,16 +398,19 @@ def build_session(d: dict, log=None, warn=None):
     return s, info
 
 
-def polish(session: WebSession, log=None):
+def polish(session: WebSession, log=None, setup_marker: bool = False):
     """Generator: the finishing LM rounds on a web of its final size, lowering
     λ_appro and λ_guide (x 0.1) between rounds where the user did not set
-    them, as the paper does, until E_c <= tolerance. Yields iteration records."""
+    them, as the paper does, until E_c <= tolerance. Yields iteration records
+    (and None after each round's solver setup with ``setup_marker``, see
+    :meth:`WebSession.optimize_steps`)."""
     st = session.settings
     w = st.final_weights = OPT.Weights(**vars(st.weights))  # what the last round used
     if min(session.shape) < 3:
         return  # a strip has no interior vertex: nothing to polish, no weight to lower
     for rnd in range(POLISH_ROUNDS + 1):
-        for rec in session.optimize_steps(st.iterations, rule=None, weights=w):
+        for rec in session.optimize_steps(st.iterations, rule=None, weights=w,
+                                          setup_marker=setup_marker):
             yield rec
         if session.status == "tolerance" or session.status.startswith("breakdown"):
             return

@@ -302,10 +302,12 @@ def iso_deviation(P, P_ref) -> dict:
 
 
 def polish_steps(session, iterations: int = POLISH_ITERATIONS,
-                 tolerance: float = POLISH_TOLERANCE, weights=None, report=None):
+                 tolerance: float = POLISH_TOLERANCE, weights=None, report=None,
+                 setup_marker: bool = False):
     """Generator form of :func:`polish`: yields each LM iteration's record
     (so a caller can show progress and stop at any iteration, keeping the
-    best state, as the Blender operator does) and fills the dict ``report``
+    best state, as the Blender operator does; ``setup_marker``: and None
+    once set up, see :meth:`WebSession.optimize_steps`) and fills the dict ``report``
     with :func:`polish`'s report when it ends or is closed. Bad input raises
     InputError here, before the first step."""
     if session.kind != "GGG":
@@ -317,15 +319,15 @@ def polish_steps(session, iterations: int = POLISH_ITERATIONS,
     if report is not None:  # filled now: closed before its first step, it has no finally
         report.update({"E_c_before": float(Ec0), "E_c": float(Ec0), "max_displacement": 0.0,
                        "max_displacement_rel": 0.0, "iterations": 0, "status": ""})
-    return _polish_steps(session, iterations, tolerance, weights, report, P0, Ec0)
+    return _polish_steps(session, iterations, tolerance, weights, report, P0, Ec0, setup_marker)
 
 
-def _polish_steps(session, iterations, tolerance, weights, report, P0, Ec0):
+def _polish_steps(session, iterations, tolerance, weights, report, P0, Ec0, setup_marker):
     session.aux = None  # positions moved: auxiliaries from the geometry
     it0 = session.iterations
     try:
         yield from session.optimize_steps(iterations, rule="lm", tolerance=tolerance,
-                                          weights=weights)
+                                          weights=weights, setup_marker=setup_marker)
     finally:
         if report is not None:
             ev = session.evaluate()

@@ -144,11 +144,15 @@ class WebSession:
     # ----------------------------------------------------------- optimizing
     def optimize_steps(self, iterations: int, rule: str | None = None,
                        tolerance: float | None = None, weights=None, rtol: float = 1e-10,
-                       min_iterations: int = 0):
+                       min_iterations: int = 0, setup_marker: bool = False):
         """Generator: run up to ``iterations`` solver iterations on the whole
         web, yielding each iteration's history record. Stops early on E_c <=
         tolerance or a stalled energy. ``rule``: 'gn' or 'lm' (default: the
-        settings' optimizer, 'auto' meaning 'lm', since this is a finished web)."""
+        settings' optimizer, 'auto' meaning 'lm', since this is a finished web).
+        ``setup_marker``: also yield None once the solver is set up, before
+        the first iteration (the setup costs about an iteration: a caller
+        working in time slices, as Blender's modal jobs do, can return to
+        the event loop between the two)."""
         iterations = OPT._count(iterations, "iterations")
         m, n = self.shape
         if min(m, n) < 3:
@@ -163,6 +167,10 @@ class WebSession:
                             self._aux_for_size() if energy == "osculating" else None,
                             rule=rule, energy=energy)
         try:
+            if setup_marker:
+                self.seconds["optimization"] += time.perf_counter() - t0
+                yield None
+                t0 = time.perf_counter()
             for rec in solver.iterate(iterations, tol, rtol, min_iterations):
                 self.iterations += 1
                 rec = dict(rec, rows=m)
@@ -226,7 +234,9 @@ class WebSession:
         and folds (:meth:`_inner_fault`); if its inner part is still faulty at
         the next check (or at the last row), growth stops, the web goes back
         to the last clean check, ("stopped", message) is yielded and
-        ``self.stopped`` says why.
+        ``self.stopped`` says why. ("setup", m) before a round's first
+        iteration and ("check", m) before a check mark where slices of the
+        work can end (callers that only want the result ignore them).
 
         ``before=True`` grows on the other side of V_0: new rows go before
         row 0 (so row indices of existing vertices shift by one per row; the
@@ -266,8 +276,9 @@ class WebSession:
                 # settles (GROW_RTOL) or at the iteration cap.
                 rtol = GROW_RTOL if st.tolerance > 0 else 0.0
                 for rec in self.optimize_steps(st.iterations, rule=rule, tolerance=0.0,
-                                               rtol=rtol, min_iterations=GROW_MIN_ITERATIONS):
-                    yield ("iteration", rec)
+                                               rtol=rtol, min_iterations=GROW_MIN_ITERATIONS,
+                                               setup_marker=True):
+                    yield ("setup", self.shape[0]) if rec is None else ("iteration", rec)
                 if self.status.startswith("breakdown"):
                     # growing on from a failed solve only piles rows on the
                     # fault, and the stop then blamed a fold
@@ -276,6 +287,7 @@ class WebSession:
                     yield ("stopped", self.stopped)
                     return
             if (k + 1) % INTERSECTION_CHECK_EVERY == 0 or last:
+                yield ("check", self.shape[0])  # a time slice ends here: the check costs too
                 # a fold that the next rounds smooth out is common near the
                 # extrapolated corners early in growth: stop only when it is
                 # still there at the next check (or at the end)

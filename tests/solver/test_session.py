@@ -179,3 +179,18 @@ def test_growth_stops_and_says_so_when_the_solver_breaks_down(monkeypatch):
 def analytic_curve():
     t = np.linspace(0.0, 1.2, 14)
     return np.stack([3 * np.sin(t), 3 * (1 - np.cos(t)), 0.4 * t], axis=1)
+
+
+def test_setup_markers_split_the_work_into_slices():
+    """A modal job can only return to Blender between steps: the solver's
+    setup (about an iteration's cost: 0.65 s at 100 x 100) and the fold check
+    now end a step of their own."""
+    s, _ = DS.build_session(DS.normalize({"kind": "GGG", "curve": analytic_curve(), "rows": 6,
+                                          "iterations": 3}))
+    events = list(s.grow_steps(2))
+    kinds = [e[0] for e in events]
+    assert kinds == ["row", "setup", "iteration", "iteration", "iteration",
+                     "row", "setup", "iteration", "iteration", "iteration", "check"]
+    recs = list(s.optimize_steps(2, tolerance=0.0, rtol=0.0, setup_marker=True))
+    assert recs[0] is None and all(isinstance(r, dict) for r in recs[1:]) and len(recs) == 3
+    assert all(r is not None for r in s.optimize_steps(2, tolerance=0.0))  # off by default
