@@ -138,14 +138,19 @@ def test_an_edit_of_some_vertices_is_still_an_edit():
     assert np.abs(stored_P(web).reshape(-1, 3)[40] - co[40]).max() > 0.04
 
 
+def _linked(tmp_path, idb, store, attr):
+    """``idb`` written to a library file, removed here and linked back."""
+    lib, name = str(tmp_path / "lib.blend"), idb.name
+    bpy.data.libraries.write(lib, {idb}, fake_user=True)
+    store.remove(idb)
+    with bpy.data.libraries.load(lib, link=True) as (src, dst):
+        setattr(dst, attr, [name])
+    return getattr(dst, attr)[0]
+
+
 def test_a_linked_web_is_refused(tmp_path):
     web = build(curve=make_curve(), kind="GGG")
-    lib = str(tmp_path / "lib.blend")
-    bpy.data.libraries.write(lib, {web}, fake_user=True)
-    bpy.data.objects.remove(web)
-    with bpy.data.libraries.load(lib, link=True) as (src, dst):
-        dst.objects = ["Arc Web"]
-    linked = dst.objects[0]
+    linked = _linked(tmp_path, web, bpy.data.objects, "objects")
     bpy.context.scene.collection.objects.link(linked)
     bpy.context.view_layer.objects.active = linked
     assert linked.library is not None
@@ -185,13 +190,20 @@ def _drive(cls, op, events):
     return out
 
 
-def test_a_rename_during_a_modal_job_is_followed(monkeypatch):
+def _propagating(monkeypatch, rows, steps):
+    """A web with a Propagate job of ``rows`` rows, ``steps`` steps into it
+    (one solver step per TIMER event): (web, job, stand-in, operator class)."""
     monkeypatch.setattr(runner(), "STEP_BUDGET", 0.0)
     web = build(curve=make_curve(), kind="GGG")
-    job = sys.modules[f"{MODULE}.operators.propagate"].make_propagate_job(bpy.context, 2)
+    job = sys.modules[f"{MODULE}.operators.propagate"].make_propagate_job(bpy.context, rows)
     op = ReportingStandIn(_job=job, _timer=None)
     cls = bpy.types.GRIDSHELL_OT_propagate
-    _drive(cls, op, [TIMER] * 3)
+    _drive(cls, op, [TIMER] * steps)
+    return web, job, op, cls
+
+
+def test_a_rename_during_a_modal_job_is_followed(monkeypatch):
+    web, job, op, cls = _propagating(monkeypatch, 2, 3)
     web.name = "Renamed Web"
     res = _drive(cls, op, [TIMER] * 2000)
     assert res[-1] == {"FINISHED"}, op.reports
@@ -201,12 +213,7 @@ def test_a_rename_during_a_modal_job_is_followed(monkeypatch):
 
 
 def test_edit_mode_during_a_modal_job_pauses_it(monkeypatch):
-    monkeypatch.setattr(runner(), "STEP_BUDGET", 0.0)
-    web = build(curve=make_curve(), kind="GGG")
-    job = sys.modules[f"{MODULE}.operators.propagate"].make_propagate_job(bpy.context, 2)
-    op = ReportingStandIn(_job=job, _timer=None)
-    cls = bpy.types.GRIDSHELL_OT_propagate
-    _drive(cls, op, [TIMER] * 3)
+    web, job, op, cls = _propagating(monkeypatch, 2, 3)
     shown = len(web.data.vertices)
     with bpy.context.temp_override(active_object=web, object=web):
         bpy.ops.object.mode_set(mode="EDIT")
@@ -222,12 +229,7 @@ def test_edit_mode_during_a_modal_job_pauses_it(monkeypatch):
 
 
 def test_esc_in_edit_mode_stops_the_job_and_keeps_the_web(monkeypatch):
-    monkeypatch.setattr(runner(), "STEP_BUDGET", 0.0)
-    web = build(curve=make_curve(), kind="GGG")
-    job = sys.modules[f"{MODULE}.operators.propagate"].make_propagate_job(bpy.context, 3)
-    op = ReportingStandIn(_job=job, _timer=None)
-    cls = bpy.types.GRIDSHELL_OT_propagate
-    _drive(cls, op, [TIMER] * 30)
+    web, job, op, cls = _propagating(monkeypatch, 3, 30)
     with bpy.context.temp_override(active_object=web, object=web):
         bpy.ops.object.mode_set(mode="EDIT")
     res = _drive(cls, op, [ESC])
@@ -291,13 +293,8 @@ def test_extract_slats_never_deletes_the_users_copies():
 
 
 def test_build_into_a_linked_active_collection_goes_to_the_scene(tmp_path):
-    lib = str(tmp_path / "lib.blend")
-    c = bpy.data.collections.new("LibColl")
-    bpy.data.libraries.write(lib, {c}, fake_user=True)
-    bpy.data.collections.remove(c)
-    with bpy.data.libraries.load(lib, link=True) as (src, dst):
-        dst.collections = ["LibColl"]
-    linked = dst.collections[0]
+    linked = _linked(tmp_path, bpy.data.collections.new("LibColl"), bpy.data.collections,
+                     "collections")
     bpy.context.scene.collection.children.link(linked)
     layer = bpy.context.view_layer.layer_collection.children[linked.name]
     bpy.context.view_layer.active_layer_collection = layer
