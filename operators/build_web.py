@@ -146,7 +146,7 @@ def make_build_job(context, faces=None):
         if o is not None:
             webmesh.remove_object(o)
 
-    return runner.Job(obj.name, session, steps(), total=max(grow, 1), unit="row",
+    return runner.Job(obj, session, steps(), total=max(grow, 1), unit="row",
                       label="Build Web", faces=faces, finish=finish, fail=fail)
 
 

@@ -20,7 +20,7 @@ def make_optimize_job(context, iterations: int):
         job.finish_message = (f"{session.iterations} iterations ({session.status or 'stopped'}): "
                               + webstate.summary(o))
 
-    return runner.Job(obj.name, session, session.optimize_steps(iterations, setup_marker=True),
+    return runner.Job(obj, session, session.optimize_steps(iterations, setup_marker=True),
                       total=iterations,
                       unit="iteration", label="Optimize", faces=obj.gridshell.faces,
                       finish=finish, fail=restore_start)

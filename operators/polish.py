@@ -3,10 +3,6 @@
 (paper Fig. 13 c-d) and report how far polishing moved it."""
 from __future__ import annotations
 
-import time
-
-import numpy as np
-
 import bpy
 from bpy.props import FloatProperty, IntProperty
 
@@ -41,7 +37,7 @@ def make_polish_job(context, iterations: int, tolerance: float):
             job.finish_level = "WARNING"
         job.finish_message = msg
 
-    return runner.Job(obj.name, session, steps, total=max(iterations, 1), unit="iteration",
+    return runner.Job(obj, session, steps, total=max(iterations, 1), unit="iteration",
                       label="Polish", faces=obj.gridshell.faces, finish=finish,
                       fail=restore_start)
 

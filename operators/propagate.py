@@ -23,7 +23,7 @@ def make_propagate_job(context, rows: int):
             job.finish_message += f"; {session.stopped}"
             job.finish_level = "WARNING"
 
-    return runner.Job(obj.name, session, session.grow_steps(rows), total=rows, unit="row",
+    return runner.Job(obj, session, session.grow_steps(rows), total=rows, unit="row",
                       label="Propagate", faces=obj.gridshell.faces, finish=finish,
                       fail=restore_start)
 

@@ -31,7 +31,7 @@ def make_resolve_job(context):
             job.finish_message += f"; note: {guide_note}"
 
     total = max(obj.gridshell.iterations, 1)
-    return runner.Job(obj.name, session, steps(), total=total, unit="iteration",
+    return runner.Job(obj, session, steps(), total=total, unit="iteration",
                       label="Re-solve", faces=obj.gridshell.faces, finish=finish,
                       fail=restore_start)
 

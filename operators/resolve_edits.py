@@ -79,7 +79,7 @@ def make_resolve_edits_job(context, iterations: int):
         job.finish_message = (f"{ids.size} moved vertices kept as targets (within {d:.3g}): "
                               + webstate.summary(o))
 
-    return runner.Job(obj.name, session, steps(), total=iterations, unit="iteration",
+    return runner.Job(obj, session, steps(), total=iterations, unit="iteration",
                       label="Re-solve Keeping Edits", faces=obj.gridshell.faces, finish=finish,
                       fail=restore_start)  # the mesh keeps the user's edits
 

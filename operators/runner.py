@@ -62,8 +62,9 @@ def is_running(obj) -> bool:
 class Job:
     """One piece of long work on a web object.
 
-    obj_name: the web object (looked up again at every step by its
-    :func:`object_key`: Python references go stale across undo); session: the WebSession; steps: a
+    obj: the web object (kept as its :func:`object_key` and name and looked
+    up again at every step: Python references go stale across undo, and a
+    rename mid-job is followed); session: the WebSession; steps: a
     generator yielding ("row", m), ("iteration", record) or a record dict;
     total: expected number of units (rows for growth, iterations otherwise);
     unit: "row" or "iteration"; finish(context, job): writes the final state
@@ -71,8 +72,9 @@ class Job:
     job showed when it raised (called instead of finish).
     """
 
-    def __init__(self, obj_name, session, steps, *, total, unit, label, faces, finish, fail):
-        self.obj_name = obj_name
+    def __init__(self, obj, session, steps, *, total, unit, label, faces, finish, fail):
+        self.obj_name = obj.name
+        self.key = object_key(obj)
         self.session = session
         self.steps = steps
         self.total = max(int(total), 1)
@@ -92,8 +94,6 @@ class Job:
         #: when the job ended short of what was asked (growth stopped)
         self.finish_level = "INFO"
         self.P0 = session.P.copy()  # the web before the job (restored on failure)
-        obj = bpy.data.objects.get(obj_name)
-        self.key = object_key(obj) if obj is not None else None
 
     # -------------------------------------------------------------- stepping
     def _count(self, item):
@@ -154,8 +154,6 @@ class Job:
     # -------------------------------------------------------------- showing
     def obj(self):
         """The web object (found by its key, so a rename mid-job is followed)."""
-        if self.key is None:
-            return None
         obj = find_object(self.key, self.obj_name)
         if obj is not None:
             self.obj_name = obj.name
@@ -200,8 +198,7 @@ def run_sync(op, context, job: Job):
 def start_modal(op, context, job: Job):
     """Begin modal work (``invoke``): timer, progress, first preview."""
     op._job = job
-    if job.key is not None:
-        RUNNING.add(job.key)
+    RUNNING.add(job.key)
     wm = context.window_manager
     op._timer = wm.event_timer_add(TIMER_INTERVAL, window=context.window)
     wm.progress_begin(0, 100)

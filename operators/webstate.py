@@ -274,16 +274,15 @@ def load_session(obj, *, reset: bool = False) -> S.WebSession:
     """
     if obj is None:  # an operator called from a script without an active web
         raise InputError(NO_ACTIVE_WEB)
-    pg = obj.gridshell
     check_writable(obj)
-    moved_whole = follow_whole_moves(obj)
-    st = obj.get(STATE_KEY)
     shared = shared_mesh_users(obj)
     if shared:
         raise InputError(
             f"web '{obj.name}' shares its mesh with {', '.join(repr(o) for o in shared)} (a linked "
             "duplicate): make it single-user first (Object > Relations > Make Single User > "
             "Object & Data), or duplicate with Shift+D")
+    follow_whole_moves(obj)  # after it the stored positions round to the mesh's again
+    st = obj.get(STATE_KEY)
     if st is None or "P" not in st:
         raise InputError(f"'{obj.name}' has no stored solver state: build a new web from its curve")
     n = int(st["cols"])
@@ -301,8 +300,7 @@ def load_session(obj, *, reset: bool = False) -> S.WebSession:
                 "its topology was edited; use Reset or build a new web")
         _check_grid_edges(obj, m, n)
         P = _arr(st, "P").reshape(m, n, 3)
-        if moved_whole or np.array_equal(P.reshape(-1, 3).astype(np.float32),
-                                         co.astype(np.float32)):
+        if np.array_equal(P.reshape(-1, 3).astype(np.float32), co.astype(np.float32)):
             if "aux" in st:
                 aux = _arr(st, "aux").reshape(tuple(st["aux_shape"]))
         else:

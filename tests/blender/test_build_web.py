@@ -6,7 +6,7 @@ import pytest
 
 import bpy
 
-from gs_helpers import (ARC, GUIDE, S_CURVE, attribute, build, configure, coords, datablock_counts,
+from gs_helpers import (ARC, GUIDE, S_CURVE, attribute, build, configure, datablock_counts,
                         make_curve, solver, web_array)
 
 TRANSFORM = dict(location=(1.0, -2.0, 0.5), rotation=(0.3, -0.2, 0.7), scale=(1.5, 1.5, 1.5))

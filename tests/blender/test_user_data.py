@@ -4,7 +4,6 @@ moved as a whole, linked webs, shape keys, renames and Edit Mode during a
 modal job, a guide left behind by a moved web."""
 from __future__ import annotations
 
-import os
 import sys
 from types import SimpleNamespace
 
@@ -457,7 +456,7 @@ def test_moves_of_flat_and_mirrored_webs_are_followed_and_tiny_edits_are_edits()
 
 
 def test_esc_before_polishs_first_step_stops_cleanly():
-    web = build(curve=make_curve(), kind="GGG")
+    build(curve=make_curve(), kind="GGG")
     job = sys.modules[f"{MODULE}.operators.polish"].make_polish_job(bpy.context, 10, 1e-9)
     op = ReportingStandIn(_job=job, _timer=None)
     res = _drive(bpy.types.GRIDSHELL_OT_polish, op, [ESC])
