@@ -196,20 +196,20 @@ def restore(me, ud: UserData | None, m1: int) -> None:
     ne = len(me.edges)
     ed = np.empty(ne * 2, dtype=np.int64)
     me.edges.foreach_get("vertices", ed)
-    emap = _edge_map(ud.edges, ed.reshape(-1, 2), nv)
+    emap = _edge_map(ud.edges, ed.reshape(-1, 2), max(nv, ud.m * n))  # keys unique for both
     maps = {"POINT": (vmap, nv), "EDGE": (emap, ne),
             "FACE": (fmap, len(me.polygons)), "CORNER": (lmap, len(me.loops))}
     for name, domain, data_type, vals in ud.attrs:
         field, width, dtype = _FIELDS[data_type]
         mp, count = maps[domain]
+        if len(mp) != len(vals):
+            continue  # the captured layer does not match its domain: leave it
         attr = me.attributes.get(name)
         if attr is None:
             attr = me.attributes.new(name, data_type, domain)
         out = np.zeros((count, width), dtype=dtype)
         if data_type == "FLOAT_COLOR" or data_type == "BYTE_COLOR":
             out[:] = 1.0  # Blender's default colour: white
-        if len(mp) != len(vals):
-            continue  # the captured layer does not match its domain: leave it
         keep = mp >= 0
         out[mp[keep]] = vals[keep]
         attr.data.foreach_set(field, out.ravel())
