@@ -115,7 +115,7 @@ def begin(op, context, event):
         iso = bool(gs.isometric)
         if iso and session.kind != "GGG":
             op.report({"WARNING"}, f"Isometric dragging is for GGG webs; '{obj.name}' is "
-                                   f"{session.kind}: dragging with its full energy")
+                                   f"{session.kind}: dragging with E_c")
             iso = False
         tool = DL.DragTool(session, local_matrix(space.region_3d, obj),
                            (region.width, region.height), load_pins(obj),

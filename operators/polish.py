@@ -43,7 +43,7 @@ def make_polish_job(context, iterations: int, tolerance: float):
 
 
 class GRIDSHELL_OT_polish(SolverOperator, bpy.types.Operator):
-    """Return the active GGG web to an accurate GGG web with the full energy (after isometric dragging) and report the largest displacement this caused (Esc stops and keeps the best state)"""
+    """Return the active GGG web to an accurate GGG web with E_c (after isometric dragging) and report the largest displacement this caused (Esc stops and keeps the best state)"""
 
     bl_idname = "gridshell.polish"
     bl_label = "Polish"
