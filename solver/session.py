@@ -114,13 +114,18 @@ class WebSession:
     # ------------------------------------------------------------ accessors
     @property
     def kind(self):
+        """The web type: "GGG", "AGG" or "AAG" (the settings')."""
         return self.settings.kind
 
     @property
     def shape(self):
+        """(rows m, columns n) of the web."""
         return self.P.shape[:2]
 
     def problem(self, weights=None) -> OPT.Problem:
+        """The :class:`solver.optimize.Problem` of the current web: its size,
+        reference length, approximation set, targets and guide, with
+        ``weights`` (default: the settings')."""
         m, n = self.shape
         return OPT.Problem(self.kind, m, n, self.L, weights or self.settings.weights,
                            self.appro_ids, self.appro_pos,
@@ -345,6 +350,7 @@ class WebSession:
         self.status = "growth stopped"
 
     def grow(self, rows: int):
+        """Run :meth:`grow_steps` to the end; returns its events."""
         return list(self.grow_steps(rows))
 
     # ------------------------------------------------------------- dragging
@@ -365,4 +371,5 @@ class WebSession:
 
     # ------------------------------------------------------------ reporting
     def evaluate(self, diagonal="main") -> EN.Evaluation:
+        """:func:`solver.energy.evaluate` of the current web (positions only)."""
         return EN.evaluate(self.P, self.kind, diagonal)
