@@ -19,6 +19,12 @@ def poll_active_web(cls, context) -> bool:
     if context.mode != "OBJECT":
         cls.poll_message_set("Switch to Object Mode")
         return False
+    return poll_workable(cls, obj)
+
+
+def poll_workable(cls, obj) -> bool:
+    """The web can be worked on now: local (not linked from a library) and
+    no solver job running on it; else False with the poll message."""
     linked = webstate.linked_from(obj)
     if linked:
         cls.poll_message_set(f"The web is linked from {linked}: make it local to work on it")

@@ -176,12 +176,7 @@ def _edge_map(old_edges, new_edges, nv):
     def key(e):
         a, b = np.sort(e, axis=1).T
         return a * (nv + 1) + b
-    k_new = key(new_edges)
-    order = np.argsort(k_new)
-    k_old = key(old_edges)
-    pos = np.clip(np.searchsorted(k_new[order], k_old), 0, len(k_new) - 1)
-    hit = k_new[order][pos] == k_old if len(k_new) else np.zeros(len(k_old), bool)
-    return np.where(hit, order[pos], -1)
+    return _lookup(key(old_edges), key(new_edges))
 
 
 def restore(me, ud: UserData | None, m1: int) -> None:

@@ -12,7 +12,7 @@ from bpy.props import IntProperty
 from ..solver import drag as DR
 from ..solver.errors import InputError
 from . import runner, webmesh, webstate
-from .base import restore_start
+from .base import poll_workable, restore_start
 from .drag_vertex import load_pins
 from .runner import error_line
 
@@ -103,14 +103,7 @@ class GRIDSHELL_OT_resolve_edits(bpy.types.Operator):
         if context.mode not in ("OBJECT", "EDIT_MESH"):
             cls.poll_message_set("Switch to Object Mode or Edit Mode")
             return False
-        linked = webstate.linked_from(obj)
-        if linked:
-            cls.poll_message_set(f"The web is linked from {linked}: make it local to work on it")
-            return False
-        if runner.is_running(obj):
-            cls.poll_message_set("The solver is working on this web")
-            return False
-        return True
+        return poll_workable(cls, obj)
 
     def _start(self, context):
         """Leave Edit Mode (the edits reach the mesh data, and our result the

@@ -75,9 +75,7 @@ def family_masks(edges: np.ndarray, n: int) -> dict:
 
 
 def write_family_attributes(me, n: int) -> None:
-    ed = np.empty(len(me.edges) * 2, dtype=np.int64)
-    me.edges.foreach_get("vertices", ed)
-    masks = family_masks(ed.reshape(-1, 2), n)
+    masks = edge_masks(me, n)
     for fam, name in FAMILY_ATTRS.items():
         attr = me.attributes.get(name)
         if attr is None or attr.domain != "EDGE" or attr.data_type != "BOOLEAN":
@@ -93,14 +91,19 @@ def write_coords(me, P: np.ndarray) -> None:
     me.update()
 
 
+def edge_masks(me, n: int) -> dict:
+    """:func:`family_masks` of the mesh's own edges (n columns)."""
+    ed = np.empty(len(me.edges) * 2, dtype=np.int64)
+    me.edges.foreach_get("vertices", ed)
+    return family_masks(ed.reshape(-1, 2), n)
+
+
 def has_grid(me, m: int, n: int, faces: str) -> bool:
     """The mesh is the m x n web's grid: its vertex and face counts, and
     its edges exactly the web's V, U (and, with triangles, W) edges."""
     if len(me.vertices) != m * n or len(me.polygons) != len(face_array(m, n, faces)):
         return False
-    ed = np.empty(len(me.edges) * 2, dtype=np.int64)
-    me.edges.foreach_get("vertices", ed)
-    k = family_masks(ed.reshape(-1, 2), n)
+    k = edge_masks(me, n)
     nw = (m - 1) * (n - 1) if faces == "TRIS" else 0
     return bool((k["V"] | k["U"] | k["W"]).all() and k["V"].sum() == m * (n - 1)
                 and k["U"].sum() == (m - 1) * n and k["W"].sum() == nw

@@ -253,10 +253,7 @@ def _check_grid_edges(obj, m: int, n: int) -> None:
     (a V, U or W edge) and all V and U edges are there. The vertex count
     alone missed a reordered mesh (Sort Elements): its coordinates were
     then taken as the user's edit and solved into a broken web."""
-    me = obj.data
-    ed = np.empty(len(me.edges) * 2, dtype=np.int64)
-    me.edges.foreach_get("vertices", ed)
-    masks = webmesh.family_masks(ed.reshape(-1, 2), n)
+    masks = webmesh.edge_masks(obj.data, n)
     ok = masks["V"] | masks["U"] | masks["W"]
     if ok.all() and masks["V"].sum() == m * (n - 1) and masks["U"].sum() == (m - 1) * n:
         return
