@@ -197,19 +197,20 @@ _POSITION_KEYS = ("P", "appro_pos", "reset_P", "reset_appro_pos", "guide_points"
 _AUX_KEYS = ("aux", "reset_aux")
 
 
-def follow_whole_moves(obj) -> bool:
+def follow_whole_moves(obj, co=None) -> bool:
     """If the mesh holds the stored web moved, turned or uniformly scaled as
     a whole (Apply Transform, or every vertex moved together in Edit Mode),
     carry the stored state along: positions, approximation targets, the
     reset point and the guide polyline (the guide *object* does not move:
     Re-solve says so if it no longer starts at V_0). Returns True when it
     did. Without it the next solve pulled the web back to where it was
-    (its approximation targets) and Reset jumped back."""
+    (its approximation targets) and Reset jumped back. ``co``: the mesh's
+    coordinates (N, 3) if the caller has read them already."""
     st = obj.get(STATE_KEY)
     if st is None or "P" not in st:
         return False
     P = _arr(st, "P").reshape(-1, 3)
-    co = webmesh.read_coords(obj.data)
+    co = webmesh.read_coords(obj.data) if co is None else co
     if co.shape != P.shape or np.array_equal(P.astype(np.float32), co.astype(np.float32)):
         return False
     s, R, t, res = similarity(P, co)
@@ -278,7 +279,8 @@ def load_session(obj, *, reset: bool = False) -> S.WebSession:
             f"web '{obj.name}' shares its mesh with {', '.join(repr(o) for o in shared)} (a linked "
             "duplicate): make it single-user first (Object > Relations > Make Single User > "
             "Object & Data), or duplicate with Shift+D")
-    follow_whole_moves(obj)  # after it the stored positions round to the mesh's again
+    co = webmesh.read_coords(obj.data)
+    follow_whole_moves(obj, co)  # after it the stored positions round to the mesh's again
     st = obj.get(STATE_KEY)
     if st is None or "P" not in st:
         raise InputError(f"'{obj.name}' has no stored solver state: build a new web from its curve")
@@ -290,7 +292,6 @@ def load_session(obj, *, reset: bool = False) -> S.WebSession:
             aux = _arr(st, "reset_aux").reshape(tuple(st["reset_aux_shape"]))
     else:
         m = int(st["rows"])
-        co = webmesh.read_coords(obj.data)
         if len(co) != m * n:
             raise InputError(
                 f"web '{obj.name}' has {len(co)} vertices, not rows × cols = {m} × {n} = {m * n}: "

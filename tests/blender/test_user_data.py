@@ -346,7 +346,7 @@ def test_a_curve_left_out_of_the_depsgraph_gets_a_note():
     """A curve disabled in viewports is not evaluated: its modifiers were
     silently ignored."""
     cu = make_curve()
-    mod = cu.modifiers.new("Wave", "WAVE") if hasattr(cu, "modifiers") else None
+    cu.modifiers.new("Wave", "WAVE")
     cu.hide_viewport = True
     bpy.context.view_layer.update()
     web = build(curve=cu, kind="GGG")
@@ -355,7 +355,6 @@ def test_a_curve_left_out_of_the_depsgraph_gets_a_note():
     bpy.context.view_layer.update()
     web2 = build(curve=cu, kind="GGG")
     assert "hidden from the viewport" not in web2.gridshell.warning
-    assert mod is not None
 
 
 def test_a_non_uniform_scale_on_a_web_is_warned_about():
