@@ -13,7 +13,7 @@ from .optimize import GRIDSHELL_OT_optimize
 from .propagate import GRIDSHELL_OT_propagate
 from .reset import GRIDSHELL_OT_reset
 from .resolve import GRIDSHELL_OT_resolve
-from . import drag_tool, live_guide
+from . import drag_tool, live_guide, runner
 from .drag_vertex import GRIDSHELL_OT_drag_vertex
 from .polish import GRIDSHELL_OT_polish
 from .resolve_edits import GRIDSHELL_OT_resolve_edits
@@ -60,6 +60,7 @@ def register() -> None:
     for cls in classes:
         bpy.utils.register_class(cls)
     live_guide.register()
+    runner.register()
     drag_tool.register()
     for menu, func in MENUS:
         getattr(bpy.types, menu).append(func)
@@ -67,6 +68,7 @@ def register() -> None:
 
 def unregister() -> None:
     drag_tool.unregister()
+    runner.unregister()
     live_guide.unregister()
     for menu, func in MENUS:
         getattr(bpy.types, menu).remove(func)

@@ -23,6 +23,7 @@ import time
 import numpy as np
 
 import bpy
+from bpy.app.handlers import persistent
 
 from ..solver.errors import InputError
 from . import webmesh
@@ -57,6 +58,32 @@ def find_object(key, name=None):
 
 def is_running(obj) -> bool:
     return obj is not None and object_key(obj) in RUNNING
+
+
+#: Keys of the running jobs under which an undo or redo happened (Edit >
+#: Undo and Undo History stay reachable while a job runs: only Ctrl+Z is
+#: swallowed). The job then stops without writing: writing its session,
+#: which started before the undo, brought back what had been undone.
+UNDONE = set()
+
+
+@persistent
+def on_undo_redo(*_args) -> None:
+    """``undo_pre`` / ``redo_pre`` handler: every running job is stopped at its next event."""
+    UNDONE.update(RUNNING)
+
+
+def register() -> None:
+    for handlers in (bpy.app.handlers.undo_pre, bpy.app.handlers.redo_pre):
+        if on_undo_redo not in handlers:
+            handlers.append(on_undo_redo)
+
+
+def unregister() -> None:
+    for handlers in (bpy.app.handlers.undo_pre, bpy.app.handlers.redo_pre):
+        if on_undo_redo in handlers:
+            handlers.remove(on_undo_redo)
+    UNDONE.clear()
 
 
 class Job:
@@ -198,6 +225,7 @@ def run_sync(op, context, job: Job):
 def start_modal(op, context, job: Job):
     """Begin modal work (``invoke``): timer, progress, first preview."""
     op._job = job
+    UNDONE.discard(job.key)  # an undo before this job started is not this job's
     RUNNING.add(job.key)
     wm = context.window_manager
     op._timer = wm.event_timer_add(TIMER_INTERVAL, window=context.window)
@@ -230,6 +258,15 @@ def _cleanup(op, context):
 def modal_event(op, context, event):
     """Handle one event of a running solver operator (see module docstring)."""
     job: Job = op._job
+    if job.key in UNDONE:
+        # the undo restored the web as it was (mesh and state): keep that,
+        # close the generator without showing or storing its session
+        UNDONE.discard(job.key)
+        job.cancel()
+        _cleanup(op, context)
+        op.report({"WARNING"}, f"Stopped: {job.label}: an undo or redo happened while it ran; "
+                               "the web is as the undo left it")
+        return {"CANCELLED"}
     try:
         if job.paused():
             if event.type == "ESC" and event.value == "PRESS":

@@ -226,3 +226,36 @@ def test_a_jobs_first_step_is_the_solver_setup(one_step_per_event):
     assert res == [{"RUNNING_MODAL"}] and job.steps_taken == 1 and job.units == 0
     res = drive(bpy.types.GRIDSHELL_OT_optimize, op, [TIMER] * 10)
     assert res[-1] == {"FINISHED"} and job.units == 3
+
+
+def test_an_undo_while_a_job_runs_stops_it_without_writing(one_step_per_event):
+    """Edit > Undo (or Undo History) stays reachable while a job runs: the
+    job used to finish on its old session, bringing back the Propagate the
+    user had just undone. Now it stops and leaves the web as the undo left it."""
+    web = build(curve=make_curve(), kind="GGG")
+    bpy.ops.ed.undo_push(message="built")
+    bpy.ops.gridshell.propagate("EXEC_DEFAULT", True, rows=1)  # an undo step: 7 rows
+    name = web.name
+    runner = ops_module("runner")
+    job = ops_module("propagate").make_propagate_job(bpy.context, 3)
+    op = StandIn(job)
+    runner.RUNNING.add(job.key)  # start_modal's bookkeeping (its timer needs a real window)
+    try:
+        assert drive(bpy.types.GRIDSHELL_OT_propagate, op, [TIMER] * 2) == [{"RUNNING_MODAL"}] * 2
+        assert bpy.ops.ed.undo() == {"FINISHED"}  # back to 6 rows, mesh and state
+        web = bpy.data.objects[name]
+        before = web_array(web).copy()
+        assert web.gridshell.rows == 6 and before.shape == (6, 14, 3)
+        res = drive(bpy.types.GRIDSHELL_OT_propagate, op, [TIMER] * 5)
+    finally:
+        runner.RUNNING.discard(job.key)
+    assert res == [{"CANCELLED"}]
+    assert op.reports[-1][0] == "WARNING" and "undo" in op.reports[-1][1]
+    web = bpy.data.objects[name]
+    assert web.gridshell.rows == 6
+    np.testing.assert_array_equal(web_array(web), before)
+    check_consistent(web, 6)
+    assert not runner.UNDONE and not runner.is_running(web)
+    # the redo of the undone Propagate is still there
+    assert bpy.ops.ed.redo() == {"FINISHED"}
+    assert bpy.data.objects[name].gridshell.rows == 7
