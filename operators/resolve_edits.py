@@ -47,13 +47,18 @@ class NothingMoved(Exception):
     """No vertex differs from the stored state: nothing to re-solve."""
 
 
-def make_resolve_edits_job(context, iterations: int):
+def make_resolve_edits_job(context, iterations: int, from_edit_mode: bool = False):
     """A :class:`runner.Job`: the drag step of Re-solve Keeping Edits, one
     iteration per step (progress, Esc keeps the best state so far; 20
-    iterations took 9 s on a 100 x 100 web). The web must be in Object Mode."""
+    iterations took 9 s on a 100 x 100 web). The web must be in Object Mode.
+    ``from_edit_mode``: the operator started in Edit Mode, where Blender 4.2's
+    undo restores the mesh only, so the replaced state is kept for it
+    (:func:`webstate.follow_edit_mode_undo`)."""
     obj = context.active_object
     webstate.check_writable(obj)
+    webstate.follow_edit_mode_undo(obj)  # an undone Edit Mode re-solve: its state goes too
     webstate.follow_whole_moves(obj)  # a move of the whole web is no edit of every vertex
+    undo = webstate.edit_mode_undo_record(obj, webmesh.read_coords(obj.data)) if from_edit_mode else None
     ids, pos = moved_vertices(obj)
     if ids.size == 0:
         raise NothingMoved("Re-solve Keeping Edits: no vertex was moved since the last solve "
@@ -72,7 +77,7 @@ def make_resolve_edits_job(context, iterations: int):
         drag.commit(keep_edits=False)
         keep_edits(session, ids, pos)
         session.status = "edits kept"
-        webstate.store(o, session, reset=False)
+        webstate.store(o, session, reset=False, alt=undo)
         webstate.evaluate_and_show(o, None, job.seconds)
         o.gridshell.status = "edits kept"
         d = float(np.linalg.norm(session.P.reshape(-1, 3)[ids] - pos, axis=1).max())
@@ -115,7 +120,7 @@ class GRIDSHELL_OT_resolve_edits(bpy.types.Operator):
         if self._edit:
             bpy.ops.object.mode_set(mode="OBJECT")
         try:
-            return make_resolve_edits_job(context, self.iterations)
+            return make_resolve_edits_job(context, self.iterations, from_edit_mode=self._edit)
         except NothingMoved as exc:
             self.report({"WARNING"}, str(exc))
         except Exception as exc:  # noqa: BLE001 - the mesh keeps the user's edits untouched

@@ -76,17 +76,75 @@ def _arr(state, key, dtype=np.float64):
     return np.array(state[key], dtype=dtype)
 
 
-def store(obj, session, *, reset: bool) -> None:
+#: Keys of the state an Edit Mode step leaves for undo (see
+#: :func:`follow_edit_mode_undo`): the state the step replaced, the mesh
+#: coordinates that state belongs to, and (in a state swapped back in) the
+#: mesh coordinates this state belongs to when they are not its positions.
+ALT_STATE, ALT_MESH, MESH_AT = "alt_state", "alt_mesh", "mesh_at"
+_UNDO_KEYS = (ALT_STATE, ALT_MESH, MESH_AT)
+
+
+def _plain(group) -> dict:
+    """A stored state as plain Python (arrays as NumPy), without its undo keys."""
+    out = {}
+    for k in group.keys():
+        if k in _UNDO_KEYS:
+            continue
+        v = group[k]
+        if hasattr(v, "to_list"):  # IDPropertyArray: copy out of the group we replace
+            v = np.array(v.to_list(), dtype=np.int32 if v.typecode == "i" else np.float64)
+        elif hasattr(v, "to_dict"):
+            v = v.to_dict()
+        out[k] = v
+    return out
+
+
+def edit_mode_undo_record(obj, co):
+    """What an operator run from Edit Mode passes to :func:`store` (``alt``):
+    the state it is about to replace and the mesh coordinates (N, 3) as the
+    user left them. None if the web has no state yet."""
+    st = obj.get(STATE_KEY)
+    if st is None or "P" not in st:
+        return None
+    return _plain(st), np.ascontiguousarray(co, dtype=np.float64).reshape(-1)
+
+
+def follow_edit_mode_undo(obj, co=None) -> bool:
+    """Undo of an operator run from Edit Mode restores only the mesh in
+    Blender 4.2 (its Edit Mode undo step holds the edit mesh, not the
+    object's properties), so the state kept the undone result: Re-solve
+    Keeping Edits then took every vertex for an edit. If the mesh is the
+    one the state's alternative belongs to (and not the state's own), swap
+    them: the state that goes with the mesh becomes current and keeps the
+    other as its alternative, so a redo swaps back. True if it swapped."""
+    st = obj.get(STATE_KEY)
+    if st is None or ALT_STATE not in st or ALT_MESH not in st or "P" not in st:
+        return False
+    co = webmesh.read_coords(obj.data) if co is None else co
+    co32 = np.asarray(co, np.float32)
+    alt_mesh = _arr(st, ALT_MESH).reshape(-1, 3)
+    here = _arr(st, MESH_AT if MESH_AT in st else "P").reshape(-1, 3)
+    if (alt_mesh.shape != co32.shape or not np.array_equal(alt_mesh.astype(np.float32), co32)
+            or (here.shape == co32.shape and np.array_equal(here.astype(np.float32), co32))):
+        return False
+    new = _plain(st[ALT_STATE])
+    new[ALT_STATE] = _plain(st)
+    new[ALT_MESH] = here.reshape(-1)
+    new[MESH_AT] = alt_mesh.reshape(-1)
+    obj[STATE_KEY] = new
+    obj.gridshell.rows, obj.gridshell.cols = int(new["rows"]), int(new["cols"])
+    return True
+
+
+def store(obj, session, *, reset: bool, alt=None) -> None:
     """Write the session's arrays to ``obj["gridshell_state"]`` (and make the
-    current positions the reset point when ``reset``)."""
+    current positions the reset point when ``reset``). ``alt``: an
+    :func:`edit_mode_undo_record` kept for an undo in Edit Mode (any other
+    store drops the previous one)."""
     old = obj.get(STATE_KEY)
-    st = {}
-    if old is not None and not reset:
-        for k in old.keys():
-            v = old[k]
-            if hasattr(v, "to_list"):  # IDPropertyArray: copy out of the group we replace
-                v = np.array(v.to_list(), dtype=np.int32 if v.typecode == "i" else np.float64)
-            st[k] = v
+    st = _plain(old) if old is not None and not reset else {}
+    if alt is not None:
+        st[ALT_STATE], st[ALT_MESH] = alt
     m, n = session.shape
     st["P"] = np.ascontiguousarray(session.P, dtype=np.float64).reshape(-1)
     st["rows"], st["cols"] = int(m), int(n)
@@ -280,6 +338,7 @@ def load_session(obj, *, reset: bool = False) -> S.WebSession:
             "duplicate): make it single-user first (Object > Relations > Make Single User > "
             "Object & Data), or duplicate with Shift+D")
     co = webmesh.read_coords(obj.data)
+    follow_edit_mode_undo(obj, co)
     follow_whole_moves(obj, co)  # after it the stored positions round to the mesh's again
     st = obj.get(STATE_KEY)
     if st is None or "P" not in st:

@@ -1,0 +1,71 @@
+"""Undo and redo of the web operators where Blender's undo steps are not
+the usual whole-file ones: an operator run from Edit Mode, and the redo
+panel of an interactive drag."""
+from __future__ import annotations
+
+import bmesh
+import numpy as np
+
+import bpy
+
+from gs_helpers import build, check_consistent, coords, make_curve
+
+
+def state_P(obj):
+    return np.array(obj["gridshell_state"]["P"].to_list()).reshape(-1, 3)
+
+
+def mesh_now(obj):
+    """The mesh coordinates, Edit Mode changes included."""
+    obj.update_from_editmode()
+    return coords(obj)
+
+
+def move_in_edit_mode(obj, vid, dz):
+    bpy.ops.object.mode_set(mode="EDIT")
+    bm = bmesh.from_edit_mesh(obj.data)
+    bm.verts.ensure_lookup_table()
+    bm.verts[vid].co.z += dz
+    bmesh.update_edit_mesh(obj.data)
+    bpy.ops.ed.undo_push(message="Move")  # what G in Edit Mode pushes
+
+
+def test_undo_of_resolve_keeping_edits_in_edit_mode_restores_its_state():
+    """Blender 4.2's Edit Mode undo step restores the mesh only: the state
+    kept the undone re-solve, so the next Re-solve Keeping Edits took all 84
+    vertices for edits and gave another web. Now the state follows the
+    mesh back (and forward again on redo), and re-running the operator, as
+    the redo panel does, gives the first run's web."""
+    web = build(curve=make_curve(), kind="GGG")
+    name = web.name
+    bpy.ops.ed.undo_push(message="built")
+    vid = 3 * 14 + 6
+    move_in_edit_mode(web, vid, 0.1)
+    edited = mesh_now(bpy.data.objects[name])
+    held0 = len(bpy.data.objects[name]["gridshell_state"]["appro_ids"])
+    assert bpy.ops.gridshell.resolve_edits("EXEC_DEFAULT", True, iterations=20) == {"FINISHED"}
+    assert bpy.context.mode == "EDIT_MESH"
+    web = bpy.data.objects[name]
+    first = mesh_now(web)
+    assert np.abs(first - edited).max() > 1e-3  # the web followed the edit
+    assert bpy.ops.ed.undo() == {"FINISHED"}
+    web = bpy.data.objects[name]
+    np.testing.assert_array_equal(mesh_now(web), edited)
+    # the next solve sees one edited vertex, not every vertex
+    assert bpy.ops.gridshell.resolve_edits("EXEC_DEFAULT", True, iterations=20) == {"FINISHED"}
+    web = bpy.data.objects[name]
+    again = mesh_now(web)
+    assert np.abs(again - first).max() <= 1e-6
+    assert len(web["gridshell_state"]["appro_ids"]) == held0 + 1
+    # undo, then redo: the re-solved web and its state come back together
+    assert bpy.ops.ed.undo() == {"FINISHED"}
+    assert bpy.ops.ed.redo() == {"FINISHED"}
+    web = bpy.data.objects[name]
+    np.testing.assert_array_equal(mesh_now(web), again)
+    bpy.ops.object.mode_set(mode="OBJECT")
+    web = bpy.data.objects[name]
+    assert bpy.ops.gridshell.optimize("EXEC_DEFAULT", iterations=3) == {"FINISHED"}
+    web = bpy.data.objects[name]
+    np.testing.assert_allclose(state_P(web), coords(web), rtol=0, atol=1e-6)
+    assert np.abs(coords(web) - again).max() <= 1e-3  # optimizing the re-solved web, not another one
+    check_consistent(web, 6)
