@@ -349,3 +349,16 @@ class GRIDSHELL_OT_drag_vertex(bpy.types.Operator):
 
     def execute(self, context):
         return scripted_drag(self, context)
+
+    def draw(self, context):
+        """The redo panel (Adjust Last Operation). An interactive drag is a
+        path of mouse moves that cannot be replayed with other settings (a
+        re-run with vertex -1 only failed and Blender redid the old drag), so
+        it offers none; a scripted drag offers its properties."""
+        layout = self.layout
+        if self.vertex < 0:
+            layout.label(text="A drag made with the mouse cannot be adjusted", icon="INFO")
+            layout.label(text="Undo it (Ctrl+Z) and drag again with other settings")
+            return
+        for name in ("vertex", "target", "iterations", "approximate"):
+            layout.prop(self, name)

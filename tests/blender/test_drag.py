@@ -372,6 +372,23 @@ def test_scripted_drag_runs_one_drag_step():
         bpy.ops.gridshell.drag_vertex()
 
 
+def test_the_redo_panel_offers_nothing_for_a_mouse_drag():
+    """Adjust Last Operation re-runs the operator with its properties: for a
+    drag made with the mouse (vertex -1) that only failed ("invoke it in a 3D
+    View") and Blender redid the old drag, so the panel offers no settings
+    there; a scripted drag keeps its adjustable properties."""
+    draw = bpy.types.GRIDSHELL_OT_drag_vertex.draw
+    layout = RecordingLayout()
+    draw(SimpleNamespace(layout=layout, vertex=-1), bpy.context)
+    assert layout.props() == [] and any("cannot be adjusted" in c[1] for c in layout.calls)
+    layout = RecordingLayout()
+    op = bpy.ops.gridshell.drag_vertex.get_rna_type()  # only for the property names
+    assert {"vertex", "target", "iterations", "approximate"} <= {p.identifier for p in op.properties}
+    fake = SimpleNamespace(layout=layout, vertex=V, bl_rna=op)
+    draw(fake, bpy.context)
+    assert layout.props() == ["vertex", "target", "iterations", "approximate"]
+
+
 # ---------------------------------------------------------------------------
 # isometric dragging and Polish
 # ---------------------------------------------------------------------------
