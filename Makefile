@@ -3,7 +3,10 @@
 #   make demo      the three example webs, slats, reports and a render in demo/out/
 #   make test      set everything up, build the zip, run the solver and Blender suites
 #   make test-solver / make test-blender   one suite (after make test set things up)
+#   make test-blender42 / make test-blender53   the Blender suite under one bpy
 #   make venv      the solver's .venv (NumPy 1.24, SciPy 1.15.3, pytest)
+#   make venv-bpy42 / make venv-bpy53   the bpy 4.2 / 5.3 test venvs (Blender's NumPy)
+#   make sysdeps   the system libraries bpy needs (apt-get, when run as root)
 #   make extension dist/gridshell_webs-<version>-linux-x64.zip (what the tests install)
 #   make release   one zip per platform (linux-x64, windows-x64, macos-arm64, macos-x64)
 #   make wheels    fetch the bundled SciPy wheels (linux-x64 cp311 + cp313)
@@ -70,7 +73,7 @@ SYSDEPS := libx11-6 libxrender1 libxfixes3 libxi6 libxkbcommon0 libxext6 libsm6 
         test test-solver test-blender test-blender42 test-blender53 demo clean distclean
 
 help:
-	@sed -n '3,11s/^# \{0,1\}//p' Makefile
+	@sed -n '3,14s/^# \{0,1\}//p' Makefile
 
 # --- system libraries -------------------------------------------------------
 # Checked every time (dpkg-query is instant); apt-get update runs only when
@@ -145,12 +148,25 @@ wheels:
 # <id>-<version>-linux_x64.zip, so it builds into a scratch folder and we keep,
 # renamed, only the linux one. `validate .` first checks the source manifest and
 # its tags (the CLI checks no tags unless given --valid-tags).
+# What the zips are built from: a copy (hard links) of the extension's own
+# top-level entries. Anything else in the checkout's root stays out: the
+# web.obj, report.json and cut/ that the README's command-line examples write
+# there, a user's .blend files, demo/ and docs/. Inside the copy, Blender's
+# builder still applies the manifest's paths_exclude_pattern (__pycache__, ...).
+EXT_ENTRIES := blender_manifest.toml __init__.py README.md operators panels solver wheels
+STAGE := build/extension-src
+
+define stage_extension
+rm -rf $(STAGE); mkdir -p $(STAGE); cp -Rl $(EXT_ENTRIES) $(STAGE)/ 2>/dev/null || { rm -rf $(STAGE); mkdir -p $(STAGE); cp -R $(EXT_ENTRIES) $(STAGE)/; }
+endef
+
 extension: venv-bpy42 wheels
 	@test -n "$(BLENDER_EXT)" || { echo "ERROR: blender_ext.py not found in .venv-bpy42's bpy" >&2; exit 1; }
 	$(BPY42_PY) $(BLENDER_EXT) validate . --valid-tags $(BLENDER_TAGS)
+	@$(stage_extension)
 	@mkdir -p dist; rm -f $(ZIP); tmp=$$(mktemp -d); trap 'rm -rf "$$tmp"' EXIT; \
-	echo "$(BPY42_PY) $(BLENDER_EXT) build --source-dir . --output-dir $$tmp --split-platforms --valid-tags $(BLENDER_TAGS)"; \
-	$(BPY42_PY) $(BLENDER_EXT) build --source-dir . --output-dir "$$tmp" --split-platforms --valid-tags $(BLENDER_TAGS); \
+	echo "$(BPY42_PY) $(BLENDER_EXT) build --source-dir $(STAGE) --output-dir $$tmp --split-platforms --valid-tags $(BLENDER_TAGS)"; \
+	$(BPY42_PY) $(BLENDER_EXT) build --source-dir $(STAGE) --output-dir "$$tmp" --split-platforms --valid-tags $(BLENDER_TAGS); \
 	built="$$tmp/$(EXT_ID)-$(VERSION)-linux_x64.zip"; \
 	test -f "$$built" || { echo "ERROR: the CLI did not write $$built; it wrote: $$(ls $$tmp)" >&2; exit 1; }; \
 	mv "$$built" $(ZIP)
@@ -162,8 +178,9 @@ extension: venv-bpy42 wheels
 release: venv-bpy42
 	$(PYTHON311) tools/fetch_wheels.py --all
 	$(BPY42_PY) $(BLENDER_EXT) validate . --valid-tags $(BLENDER_TAGS)
+	@$(stage_extension)
 	@mkdir -p dist
-	$(BPY42_PY) $(BLENDER_EXT) build --source-dir . --output-dir dist --split-platforms --valid-tags $(BLENDER_TAGS)
+	$(BPY42_PY) $(BLENDER_EXT) build --source-dir $(STAGE) --output-dir dist --split-platforms --valid-tags $(BLENDER_TAGS)
 	@for p in $(RELEASE_PLATFORMS); do \
 	  src=dist/$(EXT_ID)-$(VERSION)-$${p//-/_}.zip; dst=dist/$(EXT_ID)-$(VERSION)-$$p.zip; \
 	  test -f "$$src" || { echo "ERROR: $$src was not built" >&2; exit 1; }; \

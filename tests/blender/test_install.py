@@ -155,6 +155,12 @@ def test_zip_contents(built_zip):
     # anything else bundled must be a pure-Python wheel (and never NumPy)
     others = [w for w in wheels if w not in scipy]
     assert all(w.endswith("-py3-none-any.whl") and "numpy" not in w for w in others), wheels
+    # only the extension's own top-level entries: the web.obj, report.json and
+    # cut/ that the README's command-line examples write into the checkout's
+    # root were packed too, and demo/ and docs/
+    roots = {n.split("/")[0] for n in names}
+    assert roots == {"blender_manifest.toml", "__init__.py", "README.md", "operators", "panels",
+                     "solver", "wheels"}, sorted(roots)
     forbidden = (".venv", ".git", ".ci", "tests/", "tools/", "dist/", "Makefile", "__pycache__", "numpy-")
     bad = [n for n in names if any(n.startswith(f) or f"/{f}" in n for f in forbidden)]
     assert not bad, bad
