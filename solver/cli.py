@@ -145,7 +145,7 @@ def cmd_fabricate(args) -> int:
         raise InputError(f"{args.web} has no gridshell-web header: give --kind GGG, AGG or AAG")
     fab = fabricate(P, kind, every=args.every, trim=args.trim, width=args.width,
                     thickness=args.thickness, material=args.material, unit_scale=args.unit_scale,
-                    shift=args.shift)
+                    shift=args.shift, name=f"web file {args.web!r}")
     outdir.write(args.out, cutfiles.all_files(fab, P))  # everything built before anything is written
     for line in fab.check_warnings():  # the files are written, but say they are not buildable
         _stderr(line)

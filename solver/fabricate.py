@@ -435,7 +435,8 @@ def _check_trim_in_web(trim, m, n):
 
 
 def fabricate(P, kind, every=1, trim=None, width=None, thickness=None, material=None,
-              unit_scale=1.0, normals=None, shift=None, r0=None, c0=None, check=True):
+              unit_scale=1.0, normals=None, shift=None, r0=None, c0=None, check=True,
+              name="the web"):
     """Flat slats, node schedule and checks of web ``P`` (m, n, 3).
 
     every : keep every k-th polyline (see :mod:`solver.slats`).
@@ -459,9 +460,14 @@ def fabricate(P, kind, every=1, trim=None, width=None, thickness=None, material=
         of slats.csv); a collision is a fault of the web or of the width, not
         of one slat's material, and is shown next to the web's own checks.
 
-    Raises InputError (one line) for bad parameters, before any output.
+    name : how messages call the web (the command line gives its file).
+
+    Raises InputError (one line) for bad parameters or a web that is not
+    one (zero-length edges, all points on a line: as ``evaluate`` and
+    ``design`` check it, :func:`solver.curves.check_web`), before any output.
     """
     from . import meshcheck
+    from .curves import check_web
 
     try:
         kind = W.check_kind(kind)
@@ -471,8 +477,11 @@ def fabricate(P, kind, every=1, trim=None, width=None, thickness=None, material=
     if P.ndim != 3 or P.shape[2] != 3:
         raise InputError(f"a web has shape (rows, cols, 3), not {P.shape}")
     if not np.all(np.isfinite(P)):
-        raise InputError("the web has NaN or infinite coordinates")
+        raise InputError(f"{name} has NaN or infinite coordinates")
     m, n, _ = P.shape
+    if m < 2 or n < 4:
+        raise InputError(f"{name} is a {m} x {n} web: a web has at least 2 rows of 4 vertices")
+    check_web(P, name=name)  # zero-length edges and a web on one line made NaN slats
     try:
         k = int(every)
         ok = k == every and k >= 1

@@ -23,6 +23,12 @@ def check(path: str) -> str:
     parent = os.path.dirname(out)
     if not os.path.isdir(parent):
         raise InputError(f"cannot write into {path!r}: directory {parent!r} does not exist")
+    # said now, not after the computation (a read-only folder was only found
+    # when the files were written)
+    where = out if os.path.isdir(out) else parent
+    if not os.access(where, os.W_OK | os.X_OK):
+        raise InputError(f"cannot write into {path!r}: permission denied on {where!r} "
+                         "(choose a directory you can write to)")
     return out
 
 

@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from solver import objio
+from solver.errors import InputError
 
 ROOT = Path(__file__).resolve().parents[2]
 from tests.refdata import ref as _ref  # noqa: E402
@@ -704,3 +705,45 @@ def test_fabricate_refuses_a_unit_scale_whose_cut_sheet_overflows(tmp_path):
                "--out", out)
     assert r.returncode == 2 and "overflow" in r.stderr and "Traceback" not in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1 and not out.exists()
+
+
+@pytest.mark.parametrize("case", ["inner", "boundary", "line"])
+def test_fabricate_checks_the_web_as_evaluate_does(tmp_path, case):
+    """Two coincident vertices printed a NumPy RuntimeWarning and wrote NaN-free
+    but meaningless cut files with exit 0 (inner) or only a flipped-face
+    warning (boundary); a web on one line said "slat width must be a
+    positive number, not 0.0" although no width was given. Now they are
+    refused like evaluate and design refuse them."""
+    P, _ = objio.read_web_obj(ref("GGG.obj"), cols=36)
+    if case == "inner":
+        P[3, 11] = P[3, 10]
+    elif case == "boundary":
+        P[0, 1] = P[0, 0]
+    else:
+        t = np.linspace(0.0, 1.0, P.shape[0] * P.shape[1]).reshape(P.shape[:2])
+        P = np.stack([t, 2 * t, 3 * t], axis=-1)
+    f = tmp_path / "bad.obj"
+    objio.write_web_obj(f, P, "GGG")
+    out = tmp_path / "cut"
+    p = solver("fabricate", f, "--out", out)
+    assert_bad_input(p, out)
+    assert "bad.obj" in p.stderr
+    assert ("zero-length" in p.stderr) if case != "line" else ("line" in p.stderr), p.stderr
+    assert "RuntimeWarning" not in p.stderr and "slat width" not in p.stderr
+
+
+def test_a_read_only_out_directory_is_refused_before_the_work(tmp_path, monkeypatch):
+    """fabricate found a read-only --out only when writing, after the work,
+    and said just "Permission denied". (Permissions are simulated: the tests
+    may run as root, whom they do not stop.)"""
+    from solver import outdir
+
+    real = os.access
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    monkeypatch.setattr(os, "access", lambda p, mode: False if Path(p) == ro else real(p, mode))
+    with pytest.raises(InputError, match="permission denied.*choose a directory"):
+        outdir.check(str(ro / "cut"))  # a new directory in a read-only one
+    with pytest.raises(InputError, match="permission denied"):
+        outdir.check(str(ro))  # an existing read-only directory
+    assert outdir.check(str(tmp_path / "ok")) == str(tmp_path / "ok")
