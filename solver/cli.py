@@ -208,8 +208,15 @@ def _stderr(msg):
 
 def cmd_design(args) -> int:
     design = {}
+    print_json = args.json
     if args.config:
         design.update(DS.load_config(args.config))
+        # an output flag like quiet: a design file may set it too
+        for key in [k for k in design if k == "json"]:
+            v = design.pop(key)
+            if not isinstance(v, bool):
+                raise InputError(f"design file {args.config}: 'json' must be true or false, not {v!r}")
+            print_json = print_json or v
     from_file = {str(k).replace("_", "-") for k in design}
     for k, v in vars(args).items():
         if k in ("command", "config", "json") or v is None:
@@ -235,7 +242,7 @@ def cmd_design(args) -> int:
     objio.write_web_obj(d["out"], session.P, session.kind)
     if text is not None:
         objio.atomic_write(d["report"], text)
-    if args.json:
+    if print_json:
         print(json.dumps(report))
     return 0
 

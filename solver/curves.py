@@ -245,7 +245,8 @@ def check_magnitude(X, name="curve"):
                          "computes with: rescale it (change the modelling unit)")
 
 
-def check_curve(X, name="curve", min_points=4, cyclic=False, straight_tol=1e-6, turn_back=True):
+def check_curve(X, name="curve", min_points=4, cyclic=False, straight_tol=1e-6, turn_back=True,
+                straight_why="a web needs a curved first curve"):
     """Validate a designer curve (k, 3); return it as a float64 array.
 
     InputError (one line, naming the point) for: a wrong shape; NaN or inf;
@@ -293,7 +294,7 @@ def check_curve(X, name="curve", min_points=4, cyclic=False, straight_tol=1e-6, 
     dist = np.linalg.norm(Y - np.outer(Y @ axis, axis), axis=1)
     if dist.max() <= straight_tol * size:
         raise InputError(
-            f"{name} is straight (all {k} points on one line): a web needs a curved first curve; bend it")
+            f"{name} is straight (all {k} points on one line): {straight_why}; bend it")
     return X
 
 

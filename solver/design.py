@@ -13,6 +13,7 @@ run can be repeated.
 from __future__ import annotations
 
 import json
+import os
 import time
 
 import numpy as np
@@ -55,6 +56,10 @@ POLISH_ROUNDS = 3
 INPUT_KEYS = ("curve", "curve2", "guide", "strip", "web")
 OUTPUT_KEYS = ("out", "report")
 INT_KEYS = ("rows", "cols", "iterations", "optimize-every", "sweeps")
+#: The largest web a design may ask for (rows × cols): 1000 × 1000. A 200 x
+#: 200 web takes about 3 s per solver iteration and 1.2 GB (bench/solver.py);
+#: the solver's time and memory grow faster than the vertex count.
+MAX_VERTICES = 1_000_000
 FLOAT_KEYS = ("tolerance", "lambda-fair", "lambda-appro", "lambda-guide", "width-start",
               "width-end", "tilt-start", "tilt-end", "guide-angle", "guide-rotation")
 BOOL_KEYS = ("flip-side", "quiet")
@@ -214,6 +219,14 @@ def normalize(design: dict) -> dict:
         raise InputError("--curve2 goes with --curve")
     if out["rows"] is None:
         raise InputError("no row count: give --rows M (the total number of rows)")
+    if out["cols"] is not None and out["cols"] * max(out["rows"], 2) > MAX_VERTICES:
+        # a mistyped --cols 1000000 ran for minutes, 5 GB and growing, without a word
+        raise InputError(f"--rows {out['rows']} × --cols {out['cols']} is "
+                         f"{out['cols'] * max(out['rows'], 2):,} vertices, more than the "
+                         f"{MAX_VERTICES:,} this solver handles: check --cols and --rows")
+    if out["rows"] > MAX_VERTICES // 4:
+        raise InputError(f"--rows {out['rows']} is far more than a web of at least 4 columns can "
+                         f"have within {MAX_VERTICES:,} vertices: check --rows")
     if out["guide"] is not None and out["kind"] == "AAG":
         raise InputError("guide curves steer AGG and GGG webs; AAG webs cannot take one (paper §3.2)")
     if out["energy"] == "angle" and out["kind"] != "GGG":
@@ -245,11 +258,35 @@ def ignored_options(d: dict) -> list:
     return out
 
 
+#: Design keys that name files: relative paths in a design file are taken
+#: from the file's own folder (:func:`load_config`).
+PATH_KEYS = ("curve", "curve2", "strip", "web", "guide", "out", "report")
+
+
+def _no_duplicates(path):
+    def hook(pairs):
+        seen = {}
+        for k, _ in pairs:
+            norm = str(k).replace("_", "-")
+            if norm in seen:
+                first = seen[norm]
+                same = "twice" if first == k else f"as {first!r} and {k!r}"
+                raise InputError(f"design file {path} gives {norm!r} {same}: keep one")
+            seen[norm] = k
+        return dict(pairs)
+    return hook
+
+
 def load_config(path: str) -> dict:
-    """Read a JSON design file (keys: long flag names)."""
+    """Read a JSON design file (keys: long flag names, ``-`` or ``_``).
+
+    A key given twice (also as ``lambda-fair`` and ``lambda_fair``) is refused;
+    relative paths of :data:`PATH_KEYS` are made absolute from the file's
+    folder, so a design file runs from any directory and the report's
+    ``design`` names the files it read."""
     try:
         with open(path, encoding="utf-8-sig") as fh:  # -sig: a byte-order mark is not JSON
-            d = json.load(fh)
+            d = json.load(fh, object_pairs_hook=_no_duplicates(path))
     except FileNotFoundError:
         raise InputError(f"design file not found: {path}") from None
     except IsADirectoryError:
@@ -260,6 +297,10 @@ def load_config(path: str) -> dict:
         raise InputError(f"design file {path} is not valid JSON: {exc}") from None
     if not isinstance(d, dict):
         raise InputError(f"design file {path} must hold one JSON object")
+    base = os.path.dirname(os.path.abspath(path))
+    for k, v in d.items():
+        if str(k).replace("_", "-") in PATH_KEYS and isinstance(v, str) and v and not os.path.isabs(v):
+            d[k] = os.path.join(base, v)
     return d
 
 
@@ -311,7 +352,9 @@ def build_session(d: dict, log=None, warn=None):
     guide_pts = None
     if d["guide"] is not None:
         guide_pts = _load_curve(d["guide"])
-        CV.check_curve(guide_pts, name="guide curve")
+        CV.check_curve(guide_pts, name="guide curve",
+                       straight_why="the guide steers the web by its binormals, which a straight "
+                                    "line has none of")
         CV.check_no_inflection(guide_pts, name="guide curve",
                                reason="a guide curve must be free of inflections (paper §3.2)")
     if d["curve"] is not None:

@@ -41,6 +41,11 @@ _HEADER_FIELD = re.compile(r"(\w+)=(\S+)")
 
 # --------------------------------------------------------------------------- reading
 
+
+def _article(kind: str) -> str:
+    """'an' before AGG and AAG (said "ay"), 'a' before GGG."""
+    return "an" if str(kind)[:1].upper() == "A" else "a"
+
 def _read_lines(path, what, first_only=False):
     """Lines of a text file (only the first with ``first_only``), or
     InputError for a missing/unreadable file."""
@@ -181,7 +186,8 @@ def read_web_obj(path, cols=None, kind=None):
     if header is not None:
         if kind is not None and header["kind"] is not None and header["kind"] != kind:
             raise InputError(
-                f"web file {os.fspath(path)!r} is a {header['kind']} web (header) but kind {kind} "
+                f"web file {os.fspath(path)!r} holds {_article(header['kind'])} {header['kind']} web "
+                f"(header) but kind {kind} "
                 f"was asked for: drop --kind or give --kind {header['kind']}")
         if cols is not None and _check_cols(cols) != header["cols"]:
             raise InputError(
@@ -195,9 +201,12 @@ def read_web_obj(path, cols=None, kind=None):
         out = {"kind": header["kind"] if header["kind"] is not None else kind, "rows": m, "cols": n}
     else:
         if cols is None:
+            # both at once when both are missing: the kind used to be asked
+            # for only after the row length had been given
+            also = (" and its kind (--kind GGG, AGG or AAG; Type)" if kind is None else "")
             raise InputError(
                 f"web file {os.fspath(path)!r} has no '{HEADER_TAG}' header: give its row length "
-                f"(--cols N; Columns in Blender's Import Web OBJ) ({k} vertices)")
+                f"(--cols N; Columns in Blender's Import Web OBJ){also} ({k} vertices)")
         n = _check_cols(cols)
         if k % n:
             raise InputError(

@@ -407,7 +407,7 @@ def test_no_out_is_bad_input():
 
 
 def test_out_of_memory_is_one_line(tmp_path):
-    """A web too large for the machine (here: 300 000 columns under a 2.5 GB
+    """A web too large for the machine (here: 240 000 columns, within MAX_VERTICES, under a 2.5 GB
     address-space limit) exits with code 2 and one line naming the fix, no
     traceback, no file."""
     resource = pytest.importorskip("resource")
@@ -422,7 +422,7 @@ def test_out_of_memory_is_one_line(tmp_path):
 
     env = dict(os.environ, OPENBLAS_NUM_THREADS="1")
     p = subprocess.run([sys.executable, "-m", "solver", "design", "--kind", "GGG",
-                        "--curve", str(curve), "--cols", "300000", "--rows", "4",
+                        "--curve", str(curve), "--cols", "240000", "--rows", "4",
                         "--out", str(out)], cwd=ROOT, capture_output=True, text=True,
                        timeout=300, env=env, preexec_fn=cap)
     assert p.returncode == 2, p.stderr[-2000:]
@@ -747,3 +747,88 @@ def test_a_read_only_out_directory_is_refused_before_the_work(tmp_path, monkeypa
     with pytest.raises(InputError, match="permission denied"):
         outdir.check(str(ro))  # an existing read-only directory
     assert outdir.check(str(tmp_path / "ok")) == str(tmp_path / "ok")
+
+
+def test_paths_in_a_design_file_are_taken_from_its_folder(tmp_path):
+    """{"curve": "arch.obj"} beside the design file failed from any other
+    directory ("curve file 'arch.obj' not found"): the file's paths were
+    taken from the current directory. Flags still are."""
+    sub = tmp_path / "cfg" / "sub"
+    sub.mkdir(parents=True)
+    X, _ = objio.read_web_obj(ref("GGG.obj"), cols=36)
+    write_curve(sub / "arch.obj", X[0])
+    (sub / "d.json").write_text(json.dumps({"kind": "GGG", "rows": 4, "curve": "arch.obj",
+                                            "out": "arch_web.obj", "report": "r.json"}))
+    p = solver("design", "--config", sub / "d.json", "--quiet")  # run from the repository root
+    assert p.returncode == 0, p.stderr
+    assert (sub / "arch_web.obj").exists() and (sub / "r.json").exists()
+    rep = json.loads((sub / "r.json").read_text())
+    assert rep["design"]["curve"] == str(sub / "arch.obj")  # the report names the file it read
+    # the report's design repeats the run from anywhere
+    again = tmp_path / "again.json"
+    again.write_text(json.dumps(dict(rep["design"], out=str(tmp_path / "w2.obj"), report=None)))
+    q = solver("design", "--config", again, "--quiet")
+    assert q.returncode == 0, q.stderr
+    P1, _ = objio.read_web_obj(sub / "arch_web.obj")
+    P2, _ = objio.read_web_obj(tmp_path / "w2.obj")
+    np.testing.assert_array_equal(P1, P2)
+
+
+@pytest.mark.parametrize("text, what", [
+    ('{"kind": "GGG", "rows": 4, "rows": 5}', "'rows' twice"),
+    ('{"kind": "GGG", "lambda_fair": 1e-3, "lambda-fair": 1e-4}', "as 'lambda_fair' and 'lambda-fair'"),
+])
+def test_a_key_given_twice_in_a_design_file_is_refused(tmp_path, text, what):
+    """Both were taken silently, the last one winning."""
+    cfg = tmp_path / "d.json"
+    cfg.write_text(text)
+    p = solver("design", "--config", cfg, "--curve", ref("curve5.obj"), "--out", tmp_path / "W.obj")
+    assert_bad_input(p, tmp_path / "W.obj")
+    assert what in p.stderr and "keep one" in p.stderr
+
+
+def test_json_may_be_set_in_a_design_file(tmp_path):
+    """--json is a design option the README lists; a design file refused it
+    as an unknown key."""
+    cfg = tmp_path / "d.json"
+    cfg.write_text(json.dumps({"kind": "GGG", "rows": 3, "json": True, "quiet": True}))
+    p = solver("design", "--config", cfg, "--curve", ref("curve5.obj"), "--cols", 20,
+               "--out", tmp_path / "W.obj")
+    assert p.returncode == 0, p.stderr
+    assert last_json(p.stdout)["rows"] == 3
+    cfg.write_text(json.dumps({"kind": "GGG", "rows": 3, "json": "yes"}))
+    p = solver("design", "--config", cfg, "--curve", ref("curve5.obj"), "--out", tmp_path / "X.obj")
+    assert_bad_input(p, tmp_path / "X.obj")
+    assert "'json' must be true or false" in p.stderr
+
+
+def test_a_header_less_web_asks_for_its_row_length_and_kind_at_once(tmp_path):
+    P, _ = objio.read_web_obj(ref("GGG.obj"), cols=36)
+    f = tmp_path / "bare.obj"
+    f.write_text("".join("v %r %r %r\n" % tuple(p) for p in P.reshape(-1, 3)))
+    p = solver("evaluate", f)
+    assert_bad_input(p)
+    assert "--cols N" in p.stderr and "--kind GGG, AGG or AAG" in p.stderr
+    p = solver("evaluate", f, "--kind", "GGG")  # the kind given: only the row length is asked for
+    assert_bad_input(p)
+    assert "--cols N" in p.stderr and "--kind" not in p.stderr
+
+
+def test_a_straight_guide_is_refused_for_what_a_guide_needs(tmp_path):
+    """It said "a web needs a curved first curve" about the guide."""
+    g = tmp_path / "g.obj"
+    write_curve(g, np.outer(np.linspace(0, 1, 8), [0.0, 0.0, 1.0]))
+    p = solver("design", "--kind", "AGG", "--curve", ref("curve5.obj"), "--guide", g, "--rows", 4,
+               "--out", tmp_path / "W.obj")
+    assert_bad_input(p, tmp_path / "W.obj")
+    assert "guide curve is straight" in p.stderr and "binormals" in p.stderr
+    assert "first curve" not in p.stderr
+
+
+def test_a_mistyped_size_is_refused_at_once(tmp_path):
+    """--cols 1000000 ran for minutes (5 GB and growing) without a word."""
+    for args in (("--cols", 1000000, "--rows", 3), ("--cols", 20, "--rows", 10 ** 7)):
+        p = solver("design", "--kind", "GGG", "--curve", ref("curve5.obj"), *args,
+                   "--out", tmp_path / "W.obj", timeout=30)
+        assert_bad_input(p, tmp_path / "W.obj")
+        assert "check --" in p.stderr

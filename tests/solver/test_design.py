@@ -516,7 +516,7 @@ def test_kind_comes_from_a_web_files_header(tmp_path):
     objio.write_web_obj(f, P[:4], "AAG")
     assert DS.normalize({"web": str(f), "rows": 4})["kind"] == "AAG"
     assert DS.normalize({"strip": str(f), "rows": 4})["kind"] == "AAG"
-    with pytest.raises(InputError, match="is a AAG web .*kind GGG"):  # a mismatch is an error
+    with pytest.raises(InputError, match="holds an AAG web .*kind GGG"):  # a mismatch is an error
         DS.run({"kind": "GGG", "web": str(f), "rows": 4, "iterations": 0})
     g = tmp_path / "plain.obj"
     g.write_text("".join("v %r %r %r\n" % tuple(p) for p in P[:4].reshape(-1, 3).tolist()))

@@ -163,7 +163,7 @@ def test_header_checks(tmp_path):
     f = tmp_path / "w.obj"
     P = tricky_web(3, 4)
     objio.write_web_obj(f, P, "GGG")
-    with pytest.raises(InputError, match="is a GGG web.*kind AAG"):
+    with pytest.raises(InputError, match="holds a GGG web.*kind AAG"):
         objio.read_web_obj(f, kind="AAG")
     with pytest.raises(InputError, match="cols=5 contradicts the header"):
         objio.read_web_obj(f, cols=5)
