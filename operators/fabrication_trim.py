@@ -44,12 +44,21 @@ class GRIDSHELL_OT_fabrication_trim(bpy.types.Operator):
         if context.mode not in ("OBJECT", "EDIT_MESH"):
             cls.poll_message_set("Switch to Object Mode or Edit Mode")
             return False
+        linked = webstate.linked_from(web)
+        if linked:  # its settings cannot be saved (the other web operators refuse alike)
+            cls.poll_message_set(f"The web is linked from {linked}: make it local to work on it")
+            return False
         return True
 
     def execute(self, context):
         web = active_web(context)
         if web is None:  # a script without an active web (the poll stops the UI)
             self.report({"ERROR"}, webstate.NO_ACTIVE_WEB)
+            return {"CANCELLED"}
+        linked = webstate.linked_from(web)
+        if linked:  # a script bypasses the poll
+            self.report({"ERROR"}, f"web '{web.name}' is linked from {linked}: make it local first "
+                                   "(Object > Relations > Make Local) to change its settings")
             return {"CANCELLED"}
         pg = FC.settings(web)
         if self.clear:

@@ -149,14 +149,21 @@ def _linked(tmp_path, idb, store, attr):
 
 def test_a_linked_web_is_refused(tmp_path):
     web = build(curve=make_curve(), kind="GGG")
+    web.gridshell.fabrication.trim = "V:0:4,U:1:9,W:-3:8"
     linked = _linked(tmp_path, web, bpy.data.objects, "objects")
     bpy.context.scene.collection.objects.link(linked)
     bpy.context.view_layer.objects.active = linked
     assert linked.library is not None
     for op in (bpy.ops.gridshell.reset, bpy.ops.gridshell.propagate, bpy.ops.gridshell.resolve,
-               bpy.ops.gridshell.extract_slats):
+               bpy.ops.gridshell.extract_slats, bpy.ops.gridshell.fabrication_trim):
         with pytest.raises(RuntimeError, match="linked from"):
             op()
+    # Trim from Selection changed the linked web's settings in memory (lost on save)
+    trim = linked.gridshell.fabrication.trim
+    assert trim == "V:0:4,U:1:9,W:-3:8"
+    with pytest.raises(RuntimeError, match="linked from"):
+        bpy.ops.gridshell.fabrication_trim(clear=True)
+    assert linked.gridshell.fabrication.trim == trim
     mod = sys.modules[f"{MODULE}.operators.webstate"]
     with pytest.raises(mod.InputError, match="make it local"):
         mod.load_session(linked)
