@@ -10,7 +10,8 @@ from bpy.props import FloatProperty, IntProperty
 from ..solver import fabricate as FB
 from ..solver import slats as SL
 from ..solver import web as W
-from . import webmesh, webstate
+from . import webmesh
+from .export_web import web_positions
 from .base import active_web, poll_active_web
 from .runner import error_line
 
@@ -58,8 +59,10 @@ class GRIDSHELL_OT_extract_slats(bpy.types.Operator):
     def execute(self, context):
         web = active_web(context)
         try:
-            session = webstate.load_session(web)
-            P = session.P
+            # in world coordinates, as Export Fabrication cuts them: in the
+            # web's own frame a scaled web (or parent) scaled the slats' width
+            # and thickness too, and the preview disagreed with the cut files
+            P = web_positions(web)
             width = self.width or 0.25 * W.reference_length(P[0])
             slats = SL.extract_slats(P, web.gridshell.kind, every=self.every, width=width,
                                      thickness=self.thickness)
@@ -75,8 +78,7 @@ class GRIDSHELL_OT_extract_slats(bpy.types.Operator):
             if not slats[fam]:
                 continue
             name = f"{web.name} Slats {fam}"
-            obj = bpy.data.objects.new(name, family_mesh(name, slats[fam]))
-            obj.matrix_world = web.matrix_world
+            obj = bpy.data.objects.new(name, family_mesh(name, slats[fam]))  # world coordinates
             obj["gridshell_family"] = fam
             obj["gridshell_slat_ids"] = " ".join(s.id for s in slats[fam])
             obj["gridshell_slat_lengths"] = np.array([s.length for s in slats[fam]], dtype=np.float64)

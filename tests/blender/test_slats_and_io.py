@@ -60,6 +60,34 @@ def test_extract_slats(every):
     assert bpy.context.active_object == web
 
 
+def test_slats_of_a_scaled_web_have_the_width_asked_for():
+    """The slat objects copied the web's world matrix: with the web scaled 2x
+    (or under a scaled parent) they were twice as wide and thick as asked,
+    while Export Fabrication cut the asked width along the world geometry."""
+    web = build(curve=make_curve(), kind="AAG", rows=8, cols=16)
+    parent = bpy.data.objects.new("Frame", None)
+    bpy.context.scene.collection.objects.link(parent)
+    parent.scale = (1.5, 1.5, 1.5)
+    web.parent = parent
+    web.scale = (2.0, 2.0, 2.0)
+    web.rotation_euler = (0.3, 0.0, 0.7)
+    bpy.context.view_layer.update()
+    bpy.context.view_layer.objects.active = web
+    assert bpy.ops.gridshell.extract_slats(every=1, width=0.03, thickness=0.004) == {"FINISHED"}
+    M = np.array(web.matrix_world)
+    Pw = stored_P(web).reshape(-1, 3) @ M[:3, :3].T + M[:3, 3]
+    ref = solver().slats.extract_slats(Pw.reshape(8, 16, 3), "AAG", every=1, width=0.03,
+                                       thickness=0.004)
+    for obj in bpy.data.collections["Arc Web Slats"].objects:
+        fam = obj["gridshell_family"]
+        Mo = np.array(obj.matrix_world)
+        X = coords(obj) @ Mo[:3, :3].T + Mo[:3, 3]  # where the slat is in the scene
+        verts = np.concatenate([sl.vertices for sl in ref[fam]])
+        assert np.abs(X - verts).max() < 1e-5 * 6  # float32 mesh at 3x scale
+        lengths = np.array(obj["gridshell_slat_lengths"].to_list())
+        assert np.allclose(lengths, [sl.length for sl in ref[fam]])
+
+
 def test_extract_slats_again_replaces_our_slats_only():
     web = build(curve=make_curve(), kind="GGG")
     bpy.ops.gridshell.extract_slats(width=0.03)
