@@ -14,6 +14,8 @@ the W diagonal v0-v2 (``solver.web.tri_faces``) or quads, and the attributes
 """
 from __future__ import annotations
 
+import re
+
 import numpy as np
 
 import bpy
@@ -204,19 +206,51 @@ def remove_object(obj) -> None:
 OWN_NAME = "gridshell_own_name"
 
 
+#: ... and the web's name when we made them: see :func:`_renamed_by_clash`.
+OWN_WEB = "gridshell_own_web"
+#: The suffix Blender adds to a name that is taken (".001").
+_CLASH_SUFFIX = re.compile(r"\.\d{3,}")
+
+
+def _renamed_by_clash(idb, key, web) -> bool:
+    """Blender renamed this output and its web for a name clash, as an append
+    into a file that has their names does ("Arc Web.001", "Arc Web Slats
+    U.001"): both names are the ones we stamped plus a ".NNN" suffix, the
+    web has no output under the stamped name, and no second output carries
+    the same stamp (a Shift+D copy also gets a suffix, but beside its
+    original or its renamed original: then neither is taken)."""
+    own, w0 = idb.get(OWN_NAME), idb.get(OWN_WEB)
+    if not (isinstance(own, str) and isinstance(w0, str)):
+        return False
+    if not (idb.name.startswith(own) and _CLASH_SUFFIX.fullmatch(idb.name[len(own):])
+            and web.name.startswith(w0) and _CLASH_SUFFIX.fullmatch(web.name[len(w0):])):
+        return False
+    store = bpy.data.collections if isinstance(idb, bpy.types.Collection) else bpy.data.objects
+    original = store.get(own)
+    if original is not None and original.get(key) == web:
+        return False  # the original is there: this is a copy of it
+    # a copy made of the renamed output looks the same: with two, keep both
+    twins = sum(1 for o in store if o.get(key) == web and o.get(OWN_NAME) == own)
+    return twins == 1
+
+
 def _ours(idb, key, web) -> bool:
     """``idb`` is an output of ours for ``web``: local, pointing to the web
     (an ID pointer: it follows renames of the web, and a copy of the web does
-    not inherit it) and still under the name we gave it."""
-    return (idb.library is None and idb.get(key) == web and idb.get(OWN_NAME) == idb.name)
+    not inherit it), and still under the name we gave it (or renamed with
+    its web for a name clash, :func:`_renamed_by_clash`)."""
+    return (idb.library is None and idb.get(key) == web
+            and (idb.get(OWN_NAME) == idb.name or _renamed_by_clash(idb, key, web)))
 
 
 def mark_ours(idb, key, mark, web) -> None:
     """Mark an object or collection we just made for ``web`` (``mark``: the
-    web's name, for people reading the custom properties)."""
+    web's name, for people reading the custom properties): the pointer to
+    the web, the name we gave it and the web's name then."""
     idb[mark] = web.name
     idb[key] = web
     idb[OWN_NAME] = idb.name
+    idb[OWN_WEB] = web.name
 
 
 def _in_scene(coll, scene) -> bool:

@@ -269,3 +269,43 @@ def test_extract_slats_warns_when_slats_overlap(capfd):
     printed = capfd.readouterr()  # background Blender prints operator reports
     assert f"Warning: {msg}" in printed.out + printed.err
     assert len(bpy.data.collections["Arc Web Slats"].objects) == 3
+
+
+def test_appended_slats_renamed_for_a_name_clash_are_still_the_webs(tmp_path):
+    """A web appended with its slats into a file whose own web and slats have
+    the same names gets '... Slats U.001' and so on: they no longer carried
+    the name we gave them, so Extract Slats on the appended web left them
+    and made a second set. The web's list of its outputs follows the
+    renames; a Shift+D copy of a slat is still the user's."""
+    web = build(curve=make_curve(), kind="AAG", rows=8, cols=16)
+    assert bpy.ops.gridshell.extract_slats(every=2) == {"FINISHED"}
+    coll = bpy.data.collections["Arc Web Slats"]
+    lib = str(tmp_path / "lib.blend")
+    bpy.data.libraries.write(lib, {web, coll, *coll.objects}, fake_user=False)
+    # the same file appended into itself: every name clashes
+    with bpy.data.libraries.load(lib, link=False) as (src, dst):
+        dst.objects = ["Arc Web"]
+        dst.collections = ["Arc Web Slats"]
+    app, app_coll = dst.objects[0], dst.collections[0]
+    bpy.context.scene.collection.objects.link(app)
+    bpy.context.scene.collection.children.link(app_coll)
+    assert app.name != "Arc Web" and app_coll.name != "Arc Web Slats"
+    old = set(app_coll.objects)
+    assert old and all(o.name.endswith(".001") for o in old)
+    own_slats = set(coll.objects)
+    for o in bpy.context.selected_objects:
+        o.select_set(False)
+    bpy.context.view_layer.objects.active = app
+    assert bpy.ops.gridshell.extract_slats(every=2) == {"FINISHED"}
+    mine = [o for o in bpy.data.objects if o.get("gridshell_slats_web") == app]
+    assert len(mine) == 3 and not (set(mine) & old)  # replaced, not doubled
+    assert set(app_coll.objects) == set(mine)  # in its own collection
+    assert set(coll.objects) == own_slats  # the file's own web keeps its slats
+    # a Shift+D copy of the new slats, and of the file's own, stays the user's
+    copies = [mine[0].copy(), next(iter(own_slats)).copy()]
+    for c in copies:
+        app_coll.objects.link(c)
+    assert bpy.ops.gridshell.extract_slats(every=2) == {"FINISHED"}
+    assert all(c.name in bpy.data.objects for c in copies)
+    assert len([o for o in bpy.data.objects if o.get("gridshell_slats_web") == app]) == 4
+    assert set(coll.objects) == own_slats
