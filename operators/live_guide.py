@@ -97,7 +97,11 @@ def fresh_guide(obj, session, depsgraph, angle: float = 0.0, rotation: float = 0
     name = guide_name(obj)
     gob = guide_object(obj)
     if gob is not None and not readers.is_in_scene(gob, depsgraph.scene):
-        gob = None  # Delete unlinks it from the scene; a pointer may keep it in bpy.data
+        # Delete unlinks it from the scene, but a pointer may keep it in
+        # bpy.data; an append without instancing never put it in a scene
+        raise GuideMissing(f"the guide curve {repr(name) if name else ''} of web '{obj.name}' is "
+                           f"not in the scene '{depsgraph.scene.name}' (deleted, or appended "
+                           "without being placed: link it into the scene to steer with it)")
     if gob is None:
         raise GuideMissing(f"the guide curve {repr(name) if name else ''} of web '{obj.name}' "
                            + ("was deleted" if obj.gridshell.guide_linked

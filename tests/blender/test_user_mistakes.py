@@ -97,7 +97,9 @@ def test_resolve_after_the_guide_was_deleted_keeps_the_stored_guide():
     unlink(g)  # the panel's Guide field still points to it
     assert bpy.data.objects.get("G") is not None
     LG = mod("live_guide")
-    with pytest.raises(LG.GuideMissing, match="deleted"):
+    # out of the scene but in the file (also a guide appended without being
+    # placed): said so, not just "deleted"
+    with pytest.raises(LG.GuideMissing, match="not in the scene 'Scene' .*link it into the scene"):
         LG.fresh_guide(web, mod("webstate").load_session(web), bpy.context.evaluated_depsgraph_get())
     assert bpy.ops.gridshell.resolve() == {"FINISHED"}
     assert np.array_equal(np.array(web["gridshell_state"]["guide_points"].to_list()), guide_before)
