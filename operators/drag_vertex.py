@@ -128,6 +128,7 @@ def begin(op, context, event):
     op._obj_key = runner.object_key(obj)
     op._co0 = read_co32(obj.data)
     op._E_c0 = float(obj.gridshell.E_c)
+    op._angle0 = max(obj.gridshell.angle_max)
     op._t0 = time.perf_counter()
     op._oneshot = False
     op._moves = 0
@@ -240,7 +241,7 @@ def finish(op, context, obj) -> None:
         dev = max(ISO.iso_deviation(session.P, tool.drag._start[0]).values())
         msg += (f"; isometry kept within {dev:.2g} (relative); "
                 "Polish returns it to an accurate GGG web")
-    warning = broken_web_warning(obj, getattr(op, "_E_c0", 0.0), dev)
+    warning = broken_web_warning(obj, getattr(op, "_E_c0", 0.0), dev, getattr(op, "_angle0", 0.0))
     if warning:
         obj.gridshell.status = "drag: " + warning.split(":")[0]
     op.report({"WARNING"} if warning else {"INFO"}, msg + (f"; {warning}" if warning else ""))
@@ -253,11 +254,16 @@ def finish(op, context, obj) -> None:
 BROKEN_FACTOR = 100.0
 BROKEN_E_C = 1e-2
 BROKEN_ISO = 1e-2
+#: ... or its largest angle error above this many degrees (and twice what it was):
+#: an ordinary drag leaves 10-13° at a node (E_c 4e-6); a broken one 71°
+BROKEN_ANGLE = 30.0
 
 
-def broken_web_warning(obj, E_c0: float, iso_deviation=None) -> str:
+def broken_web_warning(obj, E_c0: float, iso_deviation=None, angle0: float = 0.0) -> str:
     """The warning for a drag whose result is no longer near a web of its
-    kind, or no longer isometric to it (a target far out of reach), or ""."""
+    kind (E_c or the largest angle error, degrees, against E_c0 and angle0
+    before the drag), or no longer isometric to it (a target far out of
+    reach), or ""."""
     pg = obj.gridshell
     if iso_deviation is not None:
         if not iso_deviation > BROKEN_ISO:
@@ -265,7 +271,11 @@ def broken_web_warning(obj, E_c0: float, iso_deviation=None) -> str:
         return (f"the drag stretched the web (its quads' diagonals changed by up to "
                 f"{100 * iso_deviation:.3g} %): the target was out of reach of an isometry; undo "
                 "(Ctrl+Z), or Polish")
-    if not pg.E_c > max(BROKEN_FACTOR * E_c0, BROKEN_E_C):
+    angle = max(pg.angle_max)
+    # E_c sums over the web: one vertex pulled far (71° at one node of a
+    # 7 x 14 web) stayed below BROKEN_E_C and was reported as INFO
+    far_angle = angle > max(BROKEN_ANGLE, 2.0 * angle0)
+    if not (pg.E_c > max(BROKEN_FACTOR * E_c0, BROKEN_E_C) or far_angle):
         return ""
     return (f"the web is far from a {pg.kind} web now (E_c {pg.E_c:.3g}, was {E_c0:.3g}; largest "
             f"angle error {max(pg.angle_max):.3g}°): the target was out of reach; undo (Ctrl+Z) "
@@ -284,6 +294,7 @@ def scripted_drag(op, context):
                          "vertex= and target= for a scripted drag")
     t0 = time.perf_counter()
     E_c0 = float(obj.gridshell.E_c)
+    angle0 = max(obj.gridshell.angle_max)
     try:
         session = webstate.load_session(obj)
         iso = bool(context.scene.gridshell.isometric) and session.kind == "GGG"
@@ -302,7 +313,7 @@ def scripted_drag(op, context):
     obj.gridshell.status = "isometric drag" if iso else "drag"
     # as the interactive drag: a target out of reach gets a warning, not INFO
     dev = max(ISO.iso_deviation(session.P, P_start).values()) if iso else None
-    warning = broken_web_warning(obj, E_c0, dev)
+    warning = broken_web_warning(obj, E_c0, dev, angle0)
     msg = f"dragged vertex {op.vertex}: " + webstate.summary(obj)
     op.report({"WARNING"} if warning else {"INFO"}, msg + (f"; {warning}" if warning else ""))
     return {"FINISHED"}

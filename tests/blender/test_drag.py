@@ -231,6 +231,22 @@ def test_a_drag_far_out_of_reach_is_committed_with_a_warning():
     assert op.reports[-1][0] == "INFO", op.reports
 
 
+def test_a_short_drag_that_breaks_one_node_warns(capfd):
+    """A 5 cm scripted pull of one vertex against two pins left a 71° angle
+    error at one node with E_c 0.003 (E_c sums over the web, below the
+    1e-2 it was judged by): reported as INFO."""
+    web = build(curve=make_curve(), kind="GGG")
+    assert bpy.ops.gridshell.propagate(rows=1) == {"FINISHED"}
+    sys.modules[f"{MODULE}.operators.drag_vertex"].store_pins(web, [2 * 14 + 3, 4 * 14 + 10])
+    P = web_array(web)
+    capfd.readouterr()
+    bpy.ops.gridshell.drag_vertex(vertex=3 * 14 + 7, target=tuple(P[3, 7] + (0.0, 0.0, 0.05)))
+    out = capfd.readouterr()
+    text = out.out + out.err
+    assert max(web.gridshell.angle_max) > 30 and web.gridshell.E_c < 1e-2
+    assert "Warning: dragged vertex" in text and "out of reach" in text, text
+
+
 def test_a_click_away_from_the_web_passes_through():
     web = build(curve=make_curve(), kind="GGG")
     before = co32(web).copy()
