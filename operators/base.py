@@ -11,7 +11,10 @@ def active_web(context):
     return obj if webstate.is_web(obj) else None
 
 
-def poll_active_web(cls, context) -> bool:
+def poll_active_web(cls, context, read_only: bool = False) -> bool:
+    """An active web in Object Mode that can be worked on (:func:`poll_workable`);
+    ``read_only``: an operator that only reads the web (an export) also
+    takes a web linked from a library."""
     obj = active_web(context)
     if obj is None:
         cls.poll_message_set("Select a Gridshell web (make it the active object)")
@@ -19,6 +22,11 @@ def poll_active_web(cls, context) -> bool:
     if context.mode != "OBJECT":
         cls.poll_message_set("Switch to Object Mode")
         return False
+    if read_only:
+        if runner.is_running(obj):
+            cls.poll_message_set("The solver is working on this web (Esc stops it)")
+            return False
+        return True
     return poll_workable(cls, obj)
 
 

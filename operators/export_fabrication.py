@@ -17,6 +17,7 @@ import bpy
 from bpy.props import BoolProperty, StringProperty
 
 from . import fabrication_common as FC
+from . import webstate
 from .base import active_web, poll_active_web
 from .runner import error_line
 
@@ -36,7 +37,8 @@ class GRIDSHELL_OT_export_fabrication(FC.FabricationOverrides, bpy.types.Operato
 
     @classmethod
     def poll(cls, context):
-        return poll_active_web(cls, context)
+        # it only reads the web: one linked from the architect's file can be cut
+        return poll_active_web(cls, context, read_only=True)
 
     def invoke(self, context, event):
         web = active_web(context)
@@ -66,11 +68,16 @@ class GRIDSHELL_OT_export_fabrication(FC.FabricationOverrides, bpy.types.Operato
         except Exception as exc:  # noqa: BLE001 - one line, nothing written
             self.report({"ERROR"}, error_line(exc))
             return {"CANCELLED"}
-        pg = FC.settings(web)
-        pg.directory = self.directory
-        FC.store_summary(web, fab, f"exported to {out}")
+        note = ""
+        if webstate.linked_from(web):
+            # its settings belong to the library: the summary is not kept
+            note = " (the web is linked: its panel keeps no summary)"
+        else:
+            pg = FC.settings(web)
+            pg.directory = self.directory
+            FC.store_summary(web, fab, f"exported to {out}")
         self.report({FC.report_level(fab)}, f"wrote {len(texts)} fabrication files of '{web.name}' to {out}: "
-                              + FC.summary_line(fab))
+                              + FC.summary_line(fab) + note)
         return {"FINISHED"}
 
 

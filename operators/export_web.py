@@ -17,7 +17,7 @@ from .runner import error_line
 def web_positions(obj) -> np.ndarray:
     """The web in world coordinates, full precision (the stored doubles while
     the mesh shows them, else the mesh's coordinates)."""
-    P = webstate.load_session(obj).P
+    P = webstate.load_session(obj, read_only=True).P  # a linked web exports too
     M = readers.world_matrix(obj)
     readers.check_scale(obj, M)
     if not np.array_equal(M, np.eye(4)):
@@ -37,7 +37,7 @@ class GRIDSHELL_OT_export_web(bpy.types.Operator, ExportHelper):
 
     @classmethod
     def poll(cls, context):
-        return poll_active_web(cls, context)
+        return poll_active_web(cls, context, read_only=True)
 
     def invoke(self, context, event):
         if not self.filepath:

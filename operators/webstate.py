@@ -225,6 +225,10 @@ def check_writable(obj) -> None:
     if lib:
         raise InputError(f"web '{obj.name}' is linked from {lib}: make it local first (Object > "
                          "Relations > Make Local > Selected Objects and Data) to work on it")
+    _check_no_shape_keys(obj)
+
+
+def _check_no_shape_keys(obj) -> None:
     if getattr(obj.data, "shape_keys", None) is not None:
         raise InputError(f"web '{obj.name}' has shape keys: the web is written to its vertices, "
                          "which the shape keys hide; delete them (Object Data Properties > Shape "
@@ -321,25 +325,32 @@ def _check_grid_edges(obj, m: int, n: int) -> None:
                      "a new web")
 
 
-def load_session(obj, *, reset: bool = False) -> S.WebSession:
+def load_session(obj, *, reset: bool = False, read_only: bool = False) -> S.WebSession:
     """Rebuild the web's :class:`WebSession` from its stored state.
 
     Positions: the stored doubles while the mesh still shows them (float32
     rounding), else the mesh's own coordinates (the user moved vertices; the
     auxiliaries are then recomputed). ``reset``: the reset positions instead.
+    ``read_only``: for an operator that only reads the web (an export): a
+    web linked from a library, or sharing its mesh, is accepted, and the
+    stored state is not touched (no undo or whole-move bookkeeping).
     """
     if obj is None:  # an operator called from a script without an active web
         raise InputError(NO_ACTIVE_WEB)
-    check_writable(obj)
-    shared = shared_mesh_users(obj)
-    if shared:
-        raise InputError(
-            f"web '{obj.name}' shares its mesh with {', '.join(repr(o) for o in shared)} (a linked "
-            "duplicate): make it single-user first (Object > Relations > Make Single User > "
-            "Object & Data), or duplicate with Shift+D")
+    if read_only:
+        _check_no_shape_keys(obj)
+    else:
+        check_writable(obj)
+        shared = shared_mesh_users(obj)
+        if shared:
+            raise InputError(
+                f"web '{obj.name}' shares its mesh with {', '.join(repr(o) for o in shared)} (a "
+                "linked duplicate): make it single-user first (Object > Relations > Make Single "
+                "User > Object & Data), or duplicate with Shift+D")
     co = webmesh.read_coords(obj.data)
-    follow_edit_mode_undo(obj, co)
-    follow_whole_moves(obj, co)  # after it the stored positions round to the mesh's again
+    if not read_only:
+        follow_edit_mode_undo(obj, co)
+        follow_whole_moves(obj, co)  # after it the stored positions round to the mesh's again
     st = obj.get(STATE_KEY)
     if st is None or "P" not in st:
         raise InputError(f"'{obj.name}' has no stored solver state: build a new web from its curve")

@@ -4,6 +4,7 @@ moved as a whole, linked webs, shape keys, renames and Edit Mode during a
 modal job, a guide left behind by a moved web."""
 from __future__ import annotations
 
+import os
 import sys
 from types import SimpleNamespace
 
@@ -13,7 +14,7 @@ import pytest
 import bpy
 
 from gs_helpers import (GUIDE, MODULE, ReportingStandIn, build, check_consistent, make_curve,
-                        stored_P, view3d, web_array)
+                        solver, stored_P, view3d, web_array)
 
 
 def runner():
@@ -167,6 +168,28 @@ def test_a_linked_web_is_refused(tmp_path):
     mod = sys.modules[f"{MODULE}.operators.webstate"]
     with pytest.raises(mod.InputError, match="make it local"):
         mod.load_session(linked)
+
+
+def test_a_linked_web_exports(tmp_path):
+    """Export Web OBJ and Export Fabrication only read the web: a web linked
+    from the architect's file can be exported and cut (they were refused
+    with the operators that change it). Nothing of the web changes."""
+    web = build(curve=make_curve(), kind="GGG")
+    P = web_array(web).copy()
+    linked = _linked(tmp_path, web, bpy.data.objects, "objects")
+    bpy.context.scene.collection.objects.link(linked)
+    bpy.context.view_layer.objects.active = linked
+    state = dict(linked["gridshell_state"].to_dict())
+    assert bpy.ops.gridshell.export_web(filepath=str(tmp_path / "w.obj")) == {"FINISHED"}
+    Q, header = solver().objio.read_web_obj(str(tmp_path / "w.obj"))
+    np.testing.assert_allclose(Q, P, rtol=0, atol=1e-6)
+    assert header["kind"] == "GGG"
+    out = tmp_path / "cut"
+    assert bpy.ops.gridshell.export_fabrication(directory=str(out)) == {"FINISHED"}
+    assert {"slats.csv", "nodes.csv", "slats.svg", "slats.dxf", "report.json"} <= set(os.listdir(out))
+    assert not linked.gridshell.fabrication.has_report  # the library's settings are left alone
+    assert linked["gridshell_state"].to_dict().keys() == state.keys()
+    np.testing.assert_array_equal(web_array(linked), P)
 
 
 def test_a_web_with_shape_keys_is_refused():
