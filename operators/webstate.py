@@ -332,11 +332,14 @@ def load_session(obj, *, reset: bool = False, read_only: bool = False) -> S.WebS
     rounding), else the mesh's own coordinates (the user moved vertices; the
     auxiliaries are then recomputed). ``reset``: the reset positions instead.
     ``read_only``: for an operator that only reads the web (an export): a
-    web linked from a library, or sharing its mesh, is accepted, and the
-    stored state is not touched (no undo or whole-move bookkeeping).
+    web linked from a library, or sharing its mesh, is accepted, and its
+    stored state is not touched (no undo or whole-move bookkeeping; a local
+    web is loaded as usual).
     """
     if obj is None:  # an operator called from a script without an active web
         raise InputError(NO_ACTIVE_WEB)
+    if read_only and not linked_from(obj) and not shared_mesh_users(obj):
+        read_only = False  # a local web keeps its bookkeeping (a whole move in full precision)
     if read_only:
         _check_no_shape_keys(obj)
     else:
