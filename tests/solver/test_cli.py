@@ -832,3 +832,44 @@ def test_a_mistyped_size_is_refused_at_once(tmp_path):
                    "--out", tmp_path / "W.obj", timeout=30)
         assert_bad_input(p, tmp_path / "W.obj")
         assert "check --" in p.stderr
+
+
+def test_import_solver_loads_no_numpy_until_used():
+    """The package's names load on first use, so `python -m solver` can word
+    a Ctrl+C that comes while NumPy and SciPy load."""
+    code = ("import sys, solver; a = 'numpy' in sys.modules; solver.WebSession; "
+            "print(a, 'numpy' in sys.modules)")
+    p = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True)
+    assert p.stdout.split() == ["False", "True"], p.stderr
+
+
+def test_ctrl_c_while_loading_is_one_line():
+    """Ctrl+C in the first 0.3 s printed a traceback ending in
+    KeyboardInterrupt, or NumPy's long ImportError."""
+    import signal
+    import time
+
+    for delay in (0.1, 0.2):
+        p = subprocess.Popen([sys.executable, "-m", "solver", "evaluate", ref("GGG.obj"), "--kind",
+                              "GGG", "--cols", "36"], cwd=ROOT, stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, text=True)
+        time.sleep(delay)
+        p.send_signal(signal.SIGINT)
+        _, err = p.communicate(timeout=60)
+        assert p.returncode in (130, 0), err  # 0: it finished first
+        assert "Traceback" not in err and "IMPORTANT" not in err, err
+        if p.returncode == 130:
+            assert err.strip().splitlines()[-1] == "error: interrupted"
+
+
+def test_an_interrupt_inside_an_import_error_is_an_interrupt():
+    import solver.__main__ as M
+
+    try:
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt:
+            raise ImportError("IMPORTANT: PLEASE READ THIS")
+    except ImportError as exc:
+        assert M._interrupted(exc)
+    assert not M._interrupted(ImportError("no module named x"))
