@@ -99,6 +99,10 @@ def begin(op, context, event):
     {'RUNNING_MODAL'} the caller adds the modal handler. Nothing is changed
     before the first mouse move."""
     obj = getattr(context, "active_object", None)
+    click = event is not None and event.type == "LEFTMOUSE" and event.value == "PRESS"
+    if click and not webstate.is_web(obj):
+        # the toolbar tool with no web active: the click selects, as in Blender's own tools
+        return {"PASS_THROUGH"}
     if obj is None:
         return _fail(op, "Drag Web Vertex: no active object; select a Gridshell web")
     if not webstate.is_web(obj):
@@ -106,6 +110,17 @@ def begin(op, context, event):
                          "select a web built by Build Web")
     area, region = getattr(context, "area", None), getattr(context, "region", None)
     space = getattr(context, "space_data", None)
+    if area is not None and area.type == "VIEW_3D" and (region is None or region.type != "WINDOW"):
+        # the sidebar (or F3 over it): the drag needs the viewport's mouse,
+        # so hand over to the toolbar tool, which drags on the next click
+        try:
+            with context.temp_override(area=area):
+                bpy.ops.wm.tool_set_by_id(name=TOOL_ID)
+        except Exception as exc:  # noqa: BLE001 - e.g. the tool failed to register
+            return _fail(op, f"Drag Web Vertex: the toolbar tool is not available ({exc})")
+        op.report({"INFO"}, "Drag Web Vertex tool active: drag a vertex of the web in the viewport "
+                            "(Shift-click pins, Esc or right click cancels)")
+        return {"CANCELLED"}  # nothing changed: no undo step
     if area is None or area.type != "VIEW_3D" or region is None or region.type != "WINDOW":
         return _fail(op, "Drag Web Vertex works in the 3D View: run it with the mouse over a 3D View")
     try:
@@ -247,6 +262,9 @@ def finish(op, context, obj) -> None:
     op.report({"WARNING"} if warning else {"INFO"}, msg + (f"; {warning}" if warning else ""))
 
 
+#: The toolbar tool (:mod:`.drag_tool`), which the sidebar's button activates.
+TOOL_ID = "gridshell.drag_vertex_tool"
+
 #: A committed drag that leaves E_c above max(BROKEN_FACTOR x its start,
 #: BROKEN_E_C) is reported as a warning: the target was out of reach. An
 #: isometric drag raises E_c by design (Polish follows); it is reported when
@@ -345,7 +363,11 @@ class GRIDSHELL_OT_drag_vertex(bpy.types.Operator):
             return False
         obj = getattr(context, "active_object", None)
         if runner.is_running(obj):
-            cls.poll_message_set("The solver is working on this web")
+            cls.poll_message_set("The solver is working on this web (Esc stops it)")
+            return False
+        linked = webstate.linked_from(obj) if webstate.is_web(obj) else None
+        if linked:
+            cls.poll_message_set(f"The web is linked from {linked}: make it local to work on it")
             return False
         return True
 

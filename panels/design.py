@@ -19,7 +19,9 @@ class GRIDSHELL_PT_design(GridshellPanel, bpy.types.Panel):
         layout = self.layout
 
         col = layout.column(align=True)
-        col.operator("gridshell.drag_vertex", icon="VIEW_PAN")
+        # the drag needs the viewport's mouse: the button activates the tool
+        op = col.operator("wm.tool_set_by_id", text="Drag Web Vertex", icon="VIEW_PAN")
+        op.name = "gridshell.drag_vertex_tool"
         pins = obj.get("gridshell_pins")
         if pins is not None and len(pins):
             col.label(text=f"{len(pins)} pinned vertices (Shift-click to unpin)", icon="PINNED")

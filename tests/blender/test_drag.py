@@ -264,9 +264,14 @@ def test_non_web_object_is_refused():
     bpy.context.view_layer.objects.active = obj
     before = co32(obj).copy()
     op = StandIn()
-    assert drive(op, [], first=ev("LEFTMOUSE", "PRESS", 10, 10)) == [{"CANCELLED"}]
+    assert drive(op, []) == [{"CANCELLED"}]  # the operator run without a click
     assert op.reports == [("ERROR", "Drag Web Vertex: 'Plane' is not a Gridshell web; "
                                     "select a web built by Build Web")]
+    # the toolbar tool's click on a non-web passes through, so it selects (it
+    # was swallowed with an error, and the web could not be clicked back)
+    op = StandIn()
+    assert drive(op, [], first=ev("LEFTMOUSE", "PRESS", 10, 10)) == [{"PASS_THROUGH"}]
+    assert op.reports == []
     assert np.array_equal(co32(obj), before)
     with pytest.raises(RuntimeError, match="not a Gridshell web"):
         bpy.ops.gridshell.drag_vertex(vertex=0, target=(0, 0, 1))
@@ -629,11 +634,36 @@ def test_design_panel_shows_the_interactive_tools(guided):
     web, _ = guided
     layout = RecordingLayout()
     bpy.types.GRIDSHELL_PT_design.draw(SimpleNamespace(layout=layout), bpy.context)
-    assert {"gridshell.drag_vertex", "gridshell.polish", "gridshell.resolve_edits",
+    assert {"wm.tool_set_by_id", "gridshell.polish", "gridshell.resolve_edits",
             "gridshell.resolve"} <= set(layout.ops())
     assert {"isometric", "live_guide", "guide_angle", "guide_rotation"} <= set(layout.props())
     cls = bpy.types.GRIDSHELL_PT_design
     assert (cls.bl_space_type, cls.bl_region_type, cls.bl_parent_id) == ("VIEW_3D", "UI", "GRIDSHELL_PT_web")
+
+
+def test_the_sidebar_button_activates_the_drag_tool():
+    """The Design panel's button ran the modal drag from the sidebar region,
+    which refused ("works in the 3D View: run it with the mouse over a 3D
+    View"). The button activates the toolbar tool; the operator run from the
+    sidebar (F3) does the same."""
+    web = build(curve=make_curve(), kind="GGG")
+    win, area, region, _ = view3d()
+    ui = next(r for r in area.regions if r.type == "UI")
+    with bpy.context.temp_override(window=win, area=area, region=region):
+        assert bpy.ops.wm.tool_set_by_id(name="builtin.select_box") == {"FINISHED"}
+    op = StandIn()
+    with bpy.context.temp_override(window=win, area=area, region=ui):
+        assert mod("drag_vertex").begin(op, bpy.context, None) == {"CANCELLED"}
+        tool = bpy.context.workspace.tools.from_space_view3d_mode("OBJECT")
+        assert tool.idname == "gridshell.drag_vertex_tool"
+    assert op.reports[-1][0] == "INFO" and "tool active" in op.reports[-1][1]
+    assert not sys.modules[f"{MODULE}.operators.runner"].RUNNING
+    layout = RecordingLayout()
+    bpy.types.GRIDSHELL_PT_design.draw(SimpleNamespace(layout=layout), bpy.context)
+    i = layout.ops().index("wm.tool_set_by_id")
+    assert [c for c in layout.calls if c[0] == "operator"][i][2] == "Drag Web Vertex"
+    with bpy.context.temp_override(window=win, area=area, region=region):
+        bpy.ops.wm.tool_set_by_id(name="builtin.select_box")
 
 
 def test_drag_tool_is_in_the_toolbar():
