@@ -22,6 +22,7 @@ from .export_fabrication import GRIDSHELL_OT_export_fabrication
 from .fabrication_trim import GRIDSHELL_OT_fabrication_trim
 from .flat_slats import GRIDSHELL_OT_show_flat_slats
 from .offending_faces import GRIDSHELL_OT_select_offending_faces
+from . import object_menu
 
 #: Operator (and menu) classes, registered in this order and unregistered in reverse.
 classes = (
@@ -44,6 +45,7 @@ classes = (
     GRIDSHELL_OT_drag_vertex,
     GRIDSHELL_OT_polish,
     GRIDSHELL_OT_resolve_edits,
+    object_menu.GRIDSHELL_MT_object,
 )
 
 #: (menu, draw function) pairs: File > Import / Export.
@@ -51,6 +53,7 @@ MENUS = (
     ("TOPBAR_MT_file_import", import_web.menu_func),
     ("TOPBAR_MT_file_export", export_web.menu_func),
     ("TOPBAR_MT_file_export", export_fabrication.menu_func),
+    ("VIEW3D_MT_object", object_menu.menu_func),  # Object > Gridshell (F3 finds what menus hold)
 )
 
 

@@ -208,3 +208,21 @@ def test_broken_foreign_scipy_is_reported_not_fatal(built_zip, tmp_path):
     problem = next(line for line in out.splitlines() if line.startswith("GS-PROBLEM"))
     assert "SciPy 1.99.0" in problem and "numpy.core.multiarray" in problem, problem
     assert "Gridshell Webs: WARNING:" in out, out
+
+
+def test_object_menu_holds_every_web_operator(addon):
+    """F3 lists only operators that are in a menu: Build Web, Propagate and
+    the rest were in none. Object > Gridshell holds every operator a user
+    runs (not the internal preset one)."""
+    import sys as _sys
+
+    menu_mod = _sys.modules[f"{MODULE}.operators.object_menu"]
+    assert menu_mod.menu_func in bpy.types.VIEW3D_MT_object._dyn_ui_initialize()
+    layout = RecordingLayout()
+    bpy.types.GRIDSHELL_MT_object.draw(types.SimpleNamespace(layout=layout), bpy.context)
+    listed = set(layout.ops())
+    ours = {f"gridshell.{c.bl_idname.split('.', 1)[1]}" for c in
+            (getattr(bpy.types, n) for n in dir(bpy.types) if n.startswith("GRIDSHELL_OT_"))
+            if "INTERNAL" not in getattr(c, "bl_options", set())}
+    assert ours - {"gridshell.drag_vertex"} <= listed, sorted(ours - listed)
+    assert "wm.tool_set_by_id" in listed  # the drag, through its tool
