@@ -341,6 +341,13 @@ def _read_curve(path, cols, name):
     return X
 
 
+def _runs_backwards(V0, V1) -> bool:
+    """Whether V_1's ends lie nearer V_0's opposite ends than its own."""
+    same = np.linalg.norm(V1[0] - V0[0]) + np.linalg.norm(V1[-1] - V0[-1])
+    crossed = np.linalg.norm(V1[0] - V0[-1]) + np.linalg.norm(V1[-1] - V0[0])
+    return bool(crossed < same)
+
+
 def build_session(d: dict, log=None, warn=None):
     """Build the :class:`WebSession` of a normalized design; returns
     (session, info) with info = {"reversed", "diagonal"}. ``log`` gets
@@ -360,6 +367,12 @@ def build_session(d: dict, log=None, warn=None):
     if d["curve"] is not None:
         V0 = _read_curve(d["curve"], d["cols"], "V_0")
         V1 = _read_curve(d["curve2"], d["cols"], "V_1") if d["curve2"] is not None else None
+        if V1 is not None and _runs_backwards(V0, V1):
+            # drawn end to start: paired point by point with V_0 the strip
+            # crossed itself (U edges 3.6 -> 0.3 -> 3.3) and said converged
+            V1 = V1[::-1].copy()
+            if warn:
+                warn("note: V_1 runs the other way from V_0: it was reversed to pair their ends")
         column = None
         if guide_pts is not None:
             if d["guide-angle"] is not None or d["guide-rotation"] is not None:

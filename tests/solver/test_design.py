@@ -255,6 +255,24 @@ def test_design_from_curve5_and_an_offset_copy(kind):
 
 
 @pytest.mark.parametrize("kind", ["GGG", "AAG"])
+def test_a_second_curve_drawn_backwards_is_paired_end_to_end(kind):
+    """V_1 drawn from V_0's end to its start was paired point by point: the
+    strip crossed itself (U edges 3.6 -> 0.3 -> 3.3) and was reported as
+    converged. It is reversed, with a note, and gives the same web."""
+    C = curve5()
+    C2 = binormal_offset(C, 0.06)
+    notes = []
+    s0, _ = DS.run({"kind": kind, "curve": C, "curve2": C2, "rows": 3, "iterations": 0})
+    s1, _ = DS.run({"kind": kind, "curve": C, "curve2": C2[::-1].copy(), "rows": 3,
+                    "iterations": 0}, warn=notes.append)
+    np.testing.assert_array_equal(s1.P, s0.P)
+    assert any("V_1 runs the other way" in n for n in notes), notes
+    notes.clear()
+    DS.run({"kind": kind, "curve": C, "curve2": C2, "rows": 3, "iterations": 0}, warn=notes.append)
+    assert not any("V_1" in n for n in notes)
+
+
+@pytest.mark.parametrize("kind", ["GGG", "AAG"])
 def test_design_from_the_papers_first_two_rows(kind):
     """V_0, V_1 = rows 0 and 1 of the paper's web (paper Fig. 21)."""
     P, _ = objio.read_web_obj(ref(f"{kind}.obj"), cols=36)
