@@ -116,7 +116,9 @@ def read_curve(obj, depsgraph, role: str = "curve", min_points: int = 3):
     if obj is None:
         raise InputError(f"no {role}: pick a curve object")
     if obj.type != "CURVE":
-        raise InputError(f"'{obj.name}' is a {obj.type.lower()} object, not a curve: "
+        what = obj.type.lower().replace("_", " ")
+        article = "an" if what[:1] in "aeiou" else "a"
+        raise InputError(f"'{obj.name}' is {article} {what} object, not a curve: "
                          f"pick a curve object as the {role}")
     in_scene(obj, depsgraph.scene, role)
     notes = []
@@ -162,7 +164,8 @@ def grid_shape(obj):
     ed = np.sort(ed.reshape(-1, 2), axis=1)
     not_grid = InputError(
         f"'{obj.name}' is a mesh but not a row-major grid of vertices (like a web or a 2-row "
-        f"strip): pick a curve, a web or a strip")
+        f"strip): pick a curve, a web or a strip (a mesh line, e.g. an imported curve, becomes "
+        f"a curve with Object > Convert > Curve)")
     if nv < 8 or len(ed) == 0:
         raise not_grid
     nbr0 = ed[ed[:, 0] == 0, 1]

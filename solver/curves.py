@@ -266,7 +266,8 @@ def check_curve(X, name="curve", min_points=4, cyclic=False, straight_tol=1e-6, 
         raise InputError(f"{name} has a NaN or infinite coordinate at point {int(np.argmax(bad))}: fix the curve")
     k = len(X)
     if k < min_points:
-        raise InputError(f"{name} has only {k} points: give at least {min_points} (or resample it with --cols)")
+        raise InputError(f"{name} has only {k} points: give at least {min_points} (or have it "
+                         "resampled: --cols N on the command line)")
     check_magnitude(X, name)
     size = _size(X)
     if cyclic:

@@ -333,8 +333,9 @@ def _load_curve(src):
 
 def _read_curve(path, cols, name):
     X = _load_curve(path)
-    # the turn-back test applies to the curve the web is built on: after resampling
-    CV.check_curve(X, name=name, turn_back=not cols)
+    # the turn-back test applies to the curve the web is built on: after
+    # resampling; which also makes a bent 3-point polyline enough
+    CV.check_curve(X, name=name, turn_back=not cols, min_points=3 if cols else 4)
     if cols:
         X = CV.resample(X, cols)
         CV.check_curve(X, name=name)

@@ -94,7 +94,8 @@ def attach_guide(G, V0, tol: float = 1e-6):
     if min(d0, d1) > tol * size:
         raise InputError(
             f"the guide curve starts {min(d0, d1):.4g} away from V_0's ends: move its first "
-            "point onto an end of V_0, or give --guide-angle/--guide-rotation to align it")
+            "point onto an end of V_0 (on the command line --guide-angle/--guide-rotation "
+            "can turn it there)")
     end = 0 if d0 <= d1 else -1
     inward = _unit(V0[1] - V0[0]) if end == 0 else _unit(V0[-2] - V0[-1])
     leans_in = float(np.dot(G[1] - G[0], inward)) > 0

@@ -211,3 +211,19 @@ def test_the_guide_is_followed_through_a_rename_and_not_replaced_by_its_old_name
     assert bpy.ops.gridshell.resolve() == {"FINISHED"}
     G = np.array(web["gridshell_state"]["guide_points"].to_list()).reshape(-1, 3)
     assert np.allclose(G[3], (0.86, -0.76, 0.4), atol=1e-6)
+
+
+def test_messages_for_objects_that_are_not_curves():
+    """'E' is a empty object; a mesh line (an imported curve) got no hint
+    that Convert > Curve makes it usable."""
+    R = mod("readers")
+    empty = bpy.data.objects.new("E", None)
+    bpy.context.scene.collection.objects.link(empty)
+    with pytest.raises(R.InputError, match="'E' is an empty object, not a curve"):
+        R.read_curve(empty, bpy.context.evaluated_depsgraph_get(), "curve")
+    me = bpy.data.meshes.new("Line")
+    me.from_pydata([(i, 0.1 * i * i, 0) for i in range(12)], [(i, i + 1) for i in range(11)], [])
+    line = bpy.data.objects.new("Line", me)
+    bpy.context.scene.collection.objects.link(line)
+    with pytest.raises(R.InputError, match="Object > Convert > Curve"):
+        R.grid_shape(line)

@@ -873,3 +873,18 @@ def test_an_interrupt_inside_an_import_error_is_an_interrupt():
     except ImportError as exc:
         assert M._interrupted(exc)
     assert not M._interrupted(ImportError("no module named x"))
+
+
+def test_a_bent_three_point_curve_is_enough_when_resampled(tmp_path):
+    """Blender's reader takes 3 points, then the solver asked for 4 and
+    pointed at --cols, although the curve was being resampled to --cols."""
+    c = tmp_path / "c.obj"
+    write_curve(c, [(0, 0, 0), (1, 0, 0.5), (2, 0.3, 0)])
+    p = solver("design", "--kind", "GGG", "--curve", c, "--cols", 14, "--rows", 3, "--quiet",
+               "--out", tmp_path / "W.obj")
+    assert p.returncode == 0, p.stderr
+    P, _ = objio.read_web_obj(tmp_path / "W.obj")
+    assert P.shape == (3, 14, 3)
+    p = solver("design", "--kind", "GGG", "--curve", c, "--rows", 3, "--out", tmp_path / "X.obj")
+    assert_bad_input(p, tmp_path / "X.obj")  # without resampling, 4 points are needed
+    assert "at least 4" in p.stderr and "--cols" in p.stderr
