@@ -95,17 +95,59 @@ def _centerline_mesh(obj):
 
 
 def first_polyline(co: np.ndarray, edges: np.ndarray):
-    """Points of the first spline of an evaluated curve mesh and whether it is
-    closed. Vertices come spline by spline; the first spline runs 0, 1, ... as
-    long as edges (i, i+1) exist; a closing edge (0, k-1) marks it cyclic."""
-    if len(co) == 0:
-        return co, False
+    """Points of the first spline of an evaluated curve mesh, whether it is
+    closed, and how many separate pieces the mesh has: (points, cyclic,
+    pieces). Vertices come spline by spline, the first spline running 0, 1,
+    ... as long as edges (i, i+1) exist (a closing edge (0, k-1) marks it
+    cyclic). A modifier that renumbers the vertices (Subdivision Surface)
+    breaks that run inside the piece: the piece's edge chain is followed
+    instead (it was read as 1 point). Raises InputError for a piece that
+    branches."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    n = len(co)
+    if n == 0:
+        return co, False, 0
+    edges = np.asarray(edges, np.int64).reshape(-1, 2)
+    A = coo_matrix((np.ones(len(edges)), (edges[:, 0], edges[:, 1])), shape=(n, n)).tocsr()
+    pieces, labels = connected_components(A, directed=False)
+    piece = np.flatnonzero(labels == labels[0])
     pairs = {(int(min(a, b)), int(max(a, b))) for a, b in edges}
     k = 1
     while (k - 1, k) in pairs:
         k += 1
-    cyclic = k > 2 and (0, k - 1) in pairs
-    return co[:k], cyclic
+    if k == piece.size:  # the usual case: the first piece is vertices 0 .. k-1 in order
+        return co[:k], k > 2 and (0, k - 1) in pairs, pieces
+    return _walk_piece(co, A, piece), _is_cycle(A, piece), pieces
+
+
+def _is_cycle(A, piece) -> bool:
+    deg = np.diff((A + A.T).tocsr().indptr)[piece]
+    return bool(piece.size > 2 and np.all(deg == 2))
+
+
+def _walk_piece(co, A, piece):
+    """The piece's vertices in the order of its edge chain, from its end
+    nearest vertex 0's place in the chain (vertex 0 itself when it is an end)."""
+    S = (A + A.T).tocsr()
+    S.data[:] = 1.0
+    deg = np.diff(S.indptr)
+    if np.any(deg[piece] > 2):
+        raise InputError("the curve's modifiers make it branch (a vertex with more than two "
+                         "neighbours): apply or remove them")
+    ends = piece[deg[piece] == 1]
+    start = 0 if deg[0] <= 1 else (int(ends.min()) if ends.size else 0)
+    order = [start]
+    prev, cur = -1, start
+    while True:
+        nb = S.indices[S.indptr[cur]:S.indptr[cur + 1]]
+        nxt = [int(v) for v in nb if v != prev and v != cur]
+        if not nxt or nxt[0] == start:
+            break
+        prev, cur = cur, nxt[0]
+        order.append(cur)
+    return co[np.array(order)]
 
 
 def read_curve(obj, depsgraph, role: str = "curve", min_points: int = 3):
@@ -138,7 +180,15 @@ def read_curve(obj, depsgraph, role: str = "curve", min_points: int = 3):
                      + (" (its modifiers are not applied)" if len(obj.modifiers) else ""))
     if len(data.splines) > 1:
         notes.append(f"'{obj.name}': only its first spline is used ({len(data.splines)} splines)")
-    pts, cyclic = first_polyline(co, edges)
+    try:
+        pts, cyclic, pieces = first_polyline(co, edges)
+    except InputError as exc:
+        raise InputError(f"curve '{obj.name}': {exc}") from None
+    if pieces > len(data.splines):
+        # Array or Mirror without merging: the web was built on the first
+        # piece only, without a word
+        notes.append(f"'{obj.name}': its modifiers make {pieces} separate pieces; only the "
+                     "first is used (merge them, e.g. Array's Merge, to use the whole chain)")
     if cyclic or data.splines[0].use_cyclic_u:
         raise InputError(f"curve '{obj.name}' is cyclic (closed): the {role} must be an open curve; "
                          "turn off Cyclic or cut it open")

@@ -227,3 +227,61 @@ def test_messages_for_objects_that_are_not_curves():
     bpy.context.scene.collection.objects.link(line)
     with pytest.raises(R.InputError, match="Object > Convert > Curve"):
         R.grid_shape(line)
+
+
+def _evaluated_chain(cu):
+    """The evaluated curve's points in edge-chain order from vertex 0 (the reference)."""
+    dg = bpy.context.evaluated_depsgraph_get()
+    ev = cu.evaluated_get(dg)
+    me = ev.to_mesh()
+    try:
+        co = np.array([v.co[:] for v in me.vertices])
+        nb = {i: [] for i in range(len(co))}
+        for e in me.edges:
+            a, b = e.vertices
+            nb[a].append(b)
+            nb[b].append(a)
+    finally:
+        ev.to_mesh_clear()
+    order, prev = [0], None
+    while True:
+        nxt = [v for v in nb[order[-1]] if v != prev]
+        if not nxt:
+            break
+        prev = order[-1]
+        order.append(nxt[0])
+    return co[order]
+
+
+def test_a_curve_whose_modifier_renumbers_it_is_read_along_its_chain():
+    """A Subdivision Surface modifier on a 13-point curve evaluates to 25
+    points in another vertex order: it was read as 'only 1 point'."""
+    R = mod("readers")
+    cu = make_curve("Sub")
+    cu.modifiers.new("s", "SUBSURF")
+    bpy.context.view_layer.update()
+    X, notes = R.read_curve(cu, bpy.context.evaluated_depsgraph_get(), "curve")
+    ref = _evaluated_chain(cu)
+    assert len(X) == len(ref) > 13
+    np.testing.assert_allclose(X, ref, atol=1e-6)  # world = local here
+    build(curve=cu, kind="GGG")
+
+
+def test_modifier_pieces_beyond_the_first_are_named():
+    """Array (no merge) makes 3 pieces: the web used the first silently."""
+    R = mod("readers")
+    cu = make_curve("Arr")
+    m = cu.modifiers.new("a", "ARRAY")
+    m.count = 3
+    bpy.context.view_layer.update()
+    X, notes = R.read_curve(cu, bpy.context.evaluated_depsgraph_get(), "curve")
+    assert len(X) == 13
+    assert any("3 separate pieces" in n and "only the first" in n for n in notes), notes
+    m.use_merge_vertices = True
+    m.use_relative_offset = False
+    m.use_constant_offset = True
+    from gs_helpers import ARC
+    m.constant_offset_displace = tuple(np.array(ARC[-1]) - np.array(ARC[0]))
+    bpy.context.view_layer.update()
+    X, notes = R.read_curve(cu, bpy.context.evaluated_depsgraph_get(), "curve")
+    assert len(X) == 37 and not any("pieces" in n for n in notes), (len(X), notes)
