@@ -60,6 +60,9 @@ INT_KEYS = ("rows", "cols", "iterations", "optimize-every", "sweeps")
 #: 200 web takes about 3 s per solver iteration and 1.2 GB (bench/solver.py);
 #: the solver's time and memory grow faster than the vertex count.
 MAX_VERTICES = 1_000_000
+#: A guide curve with more points is resampled by arc length to this many
+#: (a smooth curve keeps its shape to about 1e-5 of its length).
+GUIDE_MAX_POINTS = 400
 FLOAT_KEYS = ("tolerance", "lambda-fair", "lambda-appro", "lambda-guide", "width-start",
               "width-end", "tilt-start", "tilt-end", "guide-angle", "guide-rotation")
 BOOL_KEYS = ("flip-side", "quiet")
@@ -360,9 +363,15 @@ def build_session(d: dict, log=None, warn=None):
     guide_pts = None
     if d["guide"] is not None:
         guide_pts = _load_curve(d["guide"])
-        CV.check_curve(guide_pts, name="guide curve",
-                       straight_why="the guide steers the web by its binormals, which a straight "
-                                    "line has none of")
+        straight = "the guide steers the web by its binormals, which a straight line has none of"
+        if len(guide_pts) > GUIDE_MAX_POINTS:
+            # a dense guide (a NURBS at resolution 64, a 10 000-point polyline)
+            # is its shape, not its sampling: in Blender's single-precision
+            # points the turns of its tiny edges are noise, which the
+            # inflection test took for hundreds of inflections
+            CV.check_curve(guide_pts, name="guide curve", turn_back=False, straight_why=straight)
+            guide_pts = CV.resample(guide_pts, GUIDE_MAX_POINTS)
+        CV.check_curve(guide_pts, name="guide curve", straight_why=straight)
         CV.check_no_inflection(guide_pts, name="guide curve",
                                reason="a guide curve must be free of inflections (paper §3.2)")
     if d["curve"] is not None:

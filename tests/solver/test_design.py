@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from solver import curves as CV
 from solver import design as DS
 from solver import energy as EN
 from solver import objio
@@ -654,3 +655,29 @@ def test_a_two_row_design_does_not_pretend_to_polish():
     s, rep = DS.run({"kind": "GGG", "curve": ref("curve5.obj"), "rows": 2}, log=lines.append)
     assert not [l for l in lines if l.startswith("polish:")]
     assert rep["final_weights"] == rep["weights"]
+
+
+def test_a_dense_guide_is_its_shape_not_its_sampling():
+    """guideCurve.obj sampled at 10 000 single-precision points (a NURBS at
+    resolution 64 in Blender gives thousands) was refused: 'the guide curve
+    has an inflection near vertex 1005 (and 496 more)', float32 noise on
+    tiny edges. It is resampled, and steers as the original does."""
+    G = objio.read_curve_obj(ref("guideCurve.obj"))
+    # the guide's quadratic fit: a smooth plane curve of one bending sense
+    t0 = np.linspace(0.0, 1.0, len(G))
+    coef = [np.polyfit(t0, G[:, k], 2) for k in range(3)]
+
+    def fit(n):
+        t = np.linspace(0.0, 1.0, n)
+        g = np.stack([np.polyval(c, t) for c in coef], axis=1)
+        return g - g[0] + G[0]
+
+    dense = fit(10000).astype(np.float32).astype(np.float64)
+    with pytest.raises(InputError, match="inflection"):
+        CV.check_no_inflection(dense, name="guide curve")  # what the old check saw
+    d = {"kind": "AGG", "curve": ref("curve5.obj"), "rows": 6}
+    s1, _ = DS.run(dict(d, guide=dense))
+    s0, _ = DS.run(dict(d, guide=fit(50)))
+    L = W.reference_length(s0.P[0])
+    assert np.abs(s1.P - s0.P).max() < 0.02 * L
+    assert len(s1.guide.points) == DS.GUIDE_MAX_POINTS
