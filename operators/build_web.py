@@ -119,7 +119,7 @@ def make_build_job(context, faces=None):
             for rec in DS.polish(session, setup_marker=True):
                 yield ("setup", 0) if rec is None else ("iteration", rec)
         if info.get("reversed"):
-            notes.append("V_0 was reversed so the guide leans with its column")
+            notes.append("Note: V_0 was reversed so the guide leans with its column")
 
     def finish(ctx, job):
         o = job.obj()
@@ -136,7 +136,8 @@ def make_build_job(context, faces=None):
         webmesh.select_only(ctx, o)
         job.finish_message = "built " + webstate.summary(o)
         for note in notes:
-            job.finish_message += f"; note: {note}"
+            job.finish_message += "; " + (note[0].lower() + note[1:] if note.lower().startswith("note:")
+                                          else f"note: {note}")
         if session.stopped:
             job.finish_message += f"; {session.stopped}"
             job.finish_level = "WARNING"

@@ -14,7 +14,7 @@ import bpy
 from bpy.props import BoolProperty
 
 from . import fabrication_common as FC
-from . import webstate
+from . import runner, webstate
 from .base import active_web
 
 
@@ -47,6 +47,9 @@ class GRIDSHELL_OT_fabrication_trim(bpy.types.Operator):
         linked = webstate.linked_from(web)
         if linked:  # its settings cannot be saved (the other web operators refuse alike)
             cls.poll_message_set(f"The web is linked from {linked}: make it local to work on it")
+            return False
+        if runner.is_running(web):
+            cls.poll_message_set("The solver is working on this web (Esc stops it)")
             return False
         return True
 

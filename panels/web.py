@@ -50,11 +50,14 @@ class GRIDSHELL_PT_web(GridshellPanel, bpy.types.Panel):
                        + (f", {pg.status}" if pg.status else ""), icon="TIME")
         if pg.warning:
             col = layout.column()
-            col.alert = True
             from ..operators import webstate  # lazily: panels load without the solver
 
             for part in webstate.warning_parts(pg):
-                draw_message(col, part, icon="ERROR")
+                # a note ("Note: V_0 was reversed ...") informs; it is no error
+                note = part.lower().startswith("note:")
+                sub = col.column()
+                sub.alert = not note
+                draw_message(sub, part, icon="INFO" if note else "ERROR")
 
         col = layout.column(align=True)
         col.prop(pg, "iterations")

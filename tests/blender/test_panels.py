@@ -65,6 +65,17 @@ def test_active_web_panel_shows_the_results():
     assert "gridshell.extract_slats" in slats.ops() and "gridshell.export_web" in slats.ops()
 
 
+def test_a_note_is_drawn_as_information_not_as_an_error():
+    """'V_0 was reversed so the guide leans with its column' was drawn in red
+    with the error icon beside the real warnings."""
+    web = build(curve=make_curve(), kind="GGG")
+    web.gridshell.warning = "\n".join(["Note: V_0 was reversed so the guide leans with its column",
+                                       "growth stopped: at 8 rows a quad folds over"])
+    calls = [c for c in draw("GRIDSHELL_PT_web").calls if c[0] == "label"]
+    first = {c[1].split(" ")[0]: c[2] for c in calls if c[2] in ("INFO", "ERROR")}
+    assert first.get("Note:") == "INFO" and first.get("growth") == "ERROR", calls
+
+
 def test_edited_topology_is_flagged_in_the_panel():
     web = build(curve=make_curve(), kind="GGG")
     web.data.vertices.add(2)
