@@ -30,15 +30,31 @@ def draw_settings(layout, pg) -> None:
     layout.prop(pg, "trim")
 
 
-def draw_summary(layout, pg) -> None:
+def length_text(value: float, context=None) -> str:
+    """A length in scene units as the scene shows lengths (unit system and
+    Unit Scale: "40.78 m", "5.93 cm", 133.8'); a plain number with no unit
+    system."""
+    scene = getattr(context or bpy.context, "scene", None)
+    us = getattr(scene, "unit_settings", None)
+    if us is None or us.system == "NONE":
+        return f"{value:.4g}"
+    try:
+        return bpy.utils.units.to_string(us.system, "LENGTH", value * us.scale_length, precision=4,
+                                         split_unit=us.use_separate).strip()
+    except Exception:  # noqa: BLE001 - a label must draw
+        return f"{value:.4g}"
+
+
+def draw_summary(layout, pg, context=None) -> None:
     box = layout.box()
     if not pg.has_report:
         box.label(text="No fabrication report yet", icon="INFO")
         return
     box.label(text=f"{pg.slats} slats ({pg.family_counts}), {pg.nodes} nodes", icon="MOD_WIREFRAME")
-    box.label(text=f"Total length {pg.total_length:.4g}, width {pg.used_width:.4g}")
+    box.label(text=f"Total length {length_text(pg.total_length, context)}, "
+                   f"width {length_text(pg.used_width, context)}")
     if pg.worst_deviation_slat:
-        box.label(text=f"Worst deviation {pg.worst_deviation:.3g} "
+        box.label(text=f"Worst deviation {length_text(pg.worst_deviation, context)} "
                        f"({100 * pg.worst_deviation_fraction:.2g}% of width), {pg.worst_deviation_slat}")
     if pg.has_stress:
         box.label(text=f"Worst stress {pg.worst_stress:.3g} MPa, {pg.worst_stress_slat}")
@@ -89,4 +105,4 @@ class GRIDSHELL_PT_fabrication(GridshellPanel, bpy.types.Panel):
         col.operator("gridshell.show_flat_slats", icon="MESH_GRID")
         col.operator("gridshell.export_fabrication", icon="EXPORT")
         col.operator("gridshell.select_offending_faces", icon="ERROR")
-        draw_summary(layout, pg)
+        draw_summary(layout, pg, context)

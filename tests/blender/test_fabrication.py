@@ -386,6 +386,16 @@ def test_fabrication_panel(tmp_path):
     text = "\n".join(draw("GRIDSHELL_PT_fabrication").texts())
     assert f"{rep['counts']['slats']} slats" in text and f"{rep['counts']['nodes']} nodes" in text
     assert "Worst deviation" in text and rep["worst_deviation"]["slat"] in text
+    # lengths carry the scene's unit (they were bare numbers, also in Imperial)
+    total = rep["total_length"]["all"]
+    assert f"Total length {bpy.utils.units.to_string('METRIC', 'LENGTH', total, precision=4)}" in text
+    assert " m, width " in text or " cm" in text or " mm" in text, text
+    bpy.context.scene.unit_settings.system = "IMPERIAL"
+    text_imperial = "\n".join(draw("GRIDSHELL_PT_fabrication").texts())
+    assert "Total length" in text_imperial and "'" in text_imperial.split("Total length")[1][:15]
+    bpy.context.scene.unit_settings.system = "NONE"
+    assert f"Total length {total:.4g}," in "\n".join(draw("GRIDSHELL_PT_fabrication").texts())
+    bpy.context.scene.unit_settings.system = "METRIC"
     assert f"Worst stress {rep['worst_stress']['stress_MPa']:.3g} MPa" in text
     assert f"{len(rep['failures'])} slats over the allowable" in text
     assert "No flipped or self-intersecting faces" in text
