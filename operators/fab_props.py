@@ -31,18 +31,19 @@ class FabricationSettings(bpy.types.PropertyGroup):
                                    "still meet at nodes)")
     auto_width: BoolProperty(name="Auto Width", default=True,
                              description="Slat width a quarter of the tangential slats' spacing")
-    width: FloatProperty(name="Width", default=0.05, min=0.0, soft_max=1.0, precision=4,
+    # positive minimums: 0 passed the field and was then refused by the export
+    width: FloatProperty(name="Width", default=0.05, min=1e-6, soft_max=1.0, precision=4,
                          unit="LENGTH", description="Slat width, scene units (below the spacing "
                                                     "of the tangential slats)")
     auto_thickness: BoolProperty(name="Auto Thickness", default=True,
                                  description="Slat thickness a tenth of the width")
-    thickness: FloatProperty(name="Thickness", default=0.005, min=0.0, soft_max=0.1, precision=4,
+    thickness: FloatProperty(name="Thickness", default=0.005, min=1e-6, soft_max=0.1, precision=4,
                              unit="LENGTH", description="Slat thickness, scene units")
     use_material: BoolProperty(name="Material", default=False,
                                description="Check the bending stress against an allowable stress")
-    youngs_modulus: FloatProperty(name="E (GPa)", default=11.0, min=0.0, soft_max=250.0,
+    youngs_modulus: FloatProperty(name="E (GPa)", default=11.0, min=1e-3, soft_max=250.0,
                                   precision=2, description="Young's modulus, GPa")
-    allowable_stress: FloatProperty(name="σ allow (MPa)", default=24.0, min=0.0, soft_max=500.0,
+    allowable_stress: FloatProperty(name="σ allow (MPa)", default=24.0, min=1e-3, soft_max=500.0,
                                     precision=2, description="Allowable bending stress, MPa")
     shift: EnumProperty(name="Shift", items=SHIFT_ITEMS, default="NONE",
                         description="Node schedule with one family shifted by half a node "

@@ -46,10 +46,10 @@ class FabricationOverrides:
 
     every: IntProperty(name="Every", default=1, min=1, soft_max=10, options={"SKIP_SAVE"},
                        description="Keep every k-th polyline (default: the web's setting)")
-    width: FloatProperty(name="Width", default=0.05, soft_min=0.0, precision=4, unit="LENGTH",
+    width: FloatProperty(name="Width", default=0.05, min=1e-6, precision=4, unit="LENGTH",
                          options={"SKIP_SAVE"},
                          description="Slat width, scene units (default: the web's setting)")
-    thickness: FloatProperty(name="Thickness", default=0.005, soft_min=0.0, precision=4,
+    thickness: FloatProperty(name="Thickness", default=0.005, min=1e-6, precision=4,
                              unit="LENGTH", options={"SKIP_SAVE"},
                              description="Slat thickness, scene units (default: the web's setting)")
     material: StringProperty(name="Material", default="", options={"SKIP_SAVE"},

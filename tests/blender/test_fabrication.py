@@ -125,7 +125,6 @@ def _no_output(tmp_path, d):
 
 
 @pytest.mark.parametrize("kw, match", [
-    ({"width": 0.0}, "width"),
     ({"width": 50.0}, "spacing"),
     ({"every": 4}, "every=4"),
     ({"material": "eleven"}, "material"),
@@ -150,8 +149,12 @@ def test_bad_input_writes_nothing(tmp_path, kw, match):
 def test_bad_settings_are_reported_like_overrides(tmp_path):
     web = web_of("GGG")
     fab = web.gridshell.fabrication
-    fab.auto_width, fab.width = False, 0.0
-    with pytest.raises(RuntimeError, match="width"):
+    # a zero width, modulus or stress cannot be set (it passed the field and
+    # was then refused by the export)
+    fab.width, fab.thickness, fab.youngs_modulus, fab.allowable_stress = 0.0, 0.0, 0.0, 0.0
+    assert min(fab.width, fab.thickness, fab.youngs_modulus, fab.allowable_stress) > 0
+    fab.auto_width, fab.width = False, 50.0
+    with pytest.raises(RuntimeError, match="spacing"):
         bpy.ops.gridshell.export_fabrication(directory=str(tmp_path / "out"))
     _no_output(tmp_path, tmp_path / "out")
     # an explicit operator value wins over the settings
