@@ -43,8 +43,11 @@ def source_object(context):
     gs = context.scene.gridshell
     src = gs.curve if gs.curve is not None else getattr(context, "active_object", None)
     if src is None:
-        raise InputError("no curve: set Curve in the Gridshell panel or make a curve the active object")
+        raise InputError(NO_CURVE)
     return src
+
+
+NO_CURVE = "no curve: set Curve in the Gridshell panel or make a curve the active object"
 
 
 def gather_inputs(context):
@@ -162,6 +165,12 @@ class GRIDSHELL_OT_build_web(SolverOperator, bpy.types.Operator):
     def poll(cls, context):
         if context.mode != "OBJECT":
             cls.poll_message_set("Switch to Object Mode")
+            return False
+        gs = context.scene.gridshell
+        active = getattr(context, "active_object", None)
+        if gs.curve is None and (active is None or active.type not in ("CURVE", "MESH")):
+            # greyed with the fix instead of failing when pressed
+            cls.poll_message_set("Set Curve in the Gridshell panel, or make a curve the active object")
             return False
         return True
 

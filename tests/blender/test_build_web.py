@@ -211,8 +211,17 @@ def test_straight_curve():
 
 
 def test_no_curve_at_all():
+    """Build Web is greyed with the fix (it was enabled, then failed)."""
     configure(curve=None)
-    _expect_error("no curve")
+    bpy.context.view_layer.objects.active = None
+    assert not bpy.types.GRIDSHELL_OT_build_web.poll(bpy.context)
+    _expect_error("Set Curve in the Gridshell panel, or make a curve the active object")
+    empty = bpy.data.objects.new("E", None)
+    bpy.context.scene.collection.objects.link(empty)
+    bpy.context.view_layer.objects.active = empty
+    assert not bpy.types.GRIDSHELL_OT_build_web.poll(bpy.context)
+    bpy.context.view_layer.objects.active = make_curve()
+    assert bpy.types.GRIDSHELL_OT_build_web.poll(bpy.context)
 
 
 def test_bad_guide_is_refused_before_anything_is_made():
