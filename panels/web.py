@@ -15,6 +15,17 @@ def active_web(context):
     return None
 
 
+#: The solver's stop reasons (``Solver.status``) in words; other statuses
+#: ("drag", "edits kept", "growth stopped", ...) are shown as they are.
+STATUS_TEXT = {
+    "tolerance": "stopped at the tolerance",
+    "max_iterations": "all iterations run",
+    "no_progress": "no step lowers the energy",
+    "rtol": "the energy settled",
+    "breakdown": "the solver broke down (best state kept)",
+    "callback": "stopped",
+}
+
 class GRIDSHELL_PT_web(GridshellPanel, bpy.types.Panel):
     bl_idname = "GRIDSHELL_PT_web"
     bl_label = "Active Web"
@@ -46,8 +57,9 @@ class GRIDSHELL_PT_web(GridshellPanel, bpy.types.Panel):
         for i, fam in enumerate("VUW"):
             box.label(text=f"{fam} ({types[i]}): max {pg.angle_max[i]:.3g}°, "
                            f"mean {pg.angle_mean[i]:.3g}°")
+        status = STATUS_TEXT.get(pg.status, pg.status)
         box.label(text=f"{pg.seconds:.2f} s, {pg.iterations_done} iterations"
-                       + (f", {pg.status}" if pg.status else ""), icon="TIME")
+                       + (f", {status}" if status else ""), icon="TIME")
         if pg.warning:
             col = layout.column()
             from ..operators import webstate  # lazily: panels load without the solver

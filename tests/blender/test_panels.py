@@ -58,6 +58,8 @@ def test_active_web_panel_shows_the_results():
     assert f"V (A): max {pg.angle_max[0]:.3g}°" in text and "U (G)" in text and "W (G)" in text
     assert f"Fairness {pg.fairness:.3g}" in text
     assert " s, " in text and "iterations" in text
+    pg.status = "tolerance"  # the solver's word for it was shown as it is
+    assert "iterations, stopped at the tolerance" in "\n".join(draw("GRIDSHELL_PT_web").texts())
     assert {"gridshell.propagate", "gridshell.optimize", "gridshell.resolve",
             "gridshell.reset"} <= set(layout.ops())
     assert {"lambda_fair", "lambda_appro", "lambda_guide", "iterations", "tolerance"} <= set(layout.props())
