@@ -7,6 +7,7 @@ import numpy as np
 import bpy
 
 from ..solver import design as DS
+from ..solver import meshcheck as MC
 from ..solver.errors import InputError
 from . import checks, readers, runner, webmesh, webstate
 from .base import SolverOperator
@@ -134,6 +135,9 @@ def make_build_job(context, faces=None):
             gw = ""
         if gw:
             notes.append(gw)
+        flat = MC.flat_web_note(session.P, session.kind)
+        if flat:
+            notes.append("Note: " + flat[len("note: "):])
         own = [p for p in webstate.warning_parts(o.gridshell) if p.startswith(webstate.OWN_WARNINGS)]
         o.gridshell.warning = webstate.WARNING_SEP.join(notes + own)
         webmesh.select_only(ctx, o)

@@ -546,6 +546,9 @@ def run(design: dict, log=None, warn=None):
         "design": {k: (f"<array {'x'.join(map(str, v.shape))}>" if isinstance(v, np.ndarray) else v)
                    for k, v in d.items() if k not in ("quiet",)},
     })
+    flat = MC.flat_web_note(s.P, s.kind)
+    if warn and flat:
+        warn(flat)
     if warn and (checks["flipped_faces"] or checks["self_intersections"]):
         warn(f"warning: the web has {len(checks['flipped_faces'])} flipped quads and "
             f"{len(checks['self_intersections'])} crossing quad pairs (report: checks); "

@@ -537,3 +537,27 @@ def slat_collisions(ribbons, tol=0.0, node_radius=None, slack=1.25):
     for c, h, r in zip(uc.tolist(), hits.tolist(), rep.tolist()):
         out.append(SlatCollision(slats[c // S].id, slats[c % S].id, tuple(float(x) for x in pt[r]), int(h)))
     return out
+
+
+#: A web whose points lie within this fraction of its size of one plane is flat.
+FLAT_TOL = 1e-9
+
+
+def flat_web_note(P, kind: str) -> str:
+    """A note when web ``P`` (m, n, 3) lies in a plane, else "". An AGG web on a
+    planar first curve is the plane itself (every curve of a plane is
+    asymptotic): correct, but no gridshell, and said nowhere."""
+    X = np.asarray(P, float).reshape(-1, 3)
+    if len(X) < 4:
+        return ""
+    Y = X - X.mean(axis=0)
+    size = float(np.linalg.norm(Y.max(axis=0) - Y.min(axis=0)))
+    if not size > 0:
+        return ""
+    normal = np.linalg.svd(Y, full_matrices=False)[2][-1]
+    if float(np.abs(Y @ normal).max()) > FLAT_TOL * size:
+        return ""
+    why = (" (V is asymptotic, and on a planar V_0 the web is the plane itself)"
+           if kind == "AGG" else "")
+    return (f"note: the {kind} web is flat{why}: bend V_0 out of its plane to get a curved "
+            "gridshell")

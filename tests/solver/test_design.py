@@ -681,3 +681,17 @@ def test_a_dense_guide_is_its_shape_not_its_sampling():
     L = W.reference_length(s0.P[0])
     assert np.abs(s1.P - s0.P).max() < 0.02 * L
     assert len(s1.guide.points) == DS.GUIDE_MAX_POINTS
+
+
+def test_a_flat_web_is_said_to_be_flat():
+    """AGG on a planar first curve gives the plane itself, reported as
+    converged with nothing said."""
+    t = np.linspace(0.0, 1.0, 9)
+    planar = np.stack([4 * t, np.sin(np.pi * t), 0 * t], axis=1)
+    notes = []
+    s, _ = DS.run({"kind": "AGG", "curve": planar, "cols": 14, "rows": 4}, warn=notes.append)
+    assert np.ptp(s.P[..., 2]) < 1e-9  # the plane
+    assert any("AGG web is flat" in n and "bend V_0" in n for n in notes), notes
+    notes.clear()
+    DS.run({"kind": "AGG", "curve": curve5(), "rows": 4}, warn=notes.append)
+    assert not any("flat" in n for n in notes), notes
