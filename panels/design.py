@@ -12,6 +12,10 @@ class GRIDSHELL_PT_design(GridshellPanel, bpy.types.Panel):
     bl_label = "Design"
     bl_parent_id = "GRIDSHELL_PT_web"
 
+    @classmethod
+    def poll(cls, context):  # as its parent: its draw needs an active web
+        return super().poll(context) and active_web(context) is not None
+
     def draw(self, context):
         obj = active_web(context)
         pg = obj.gridshell

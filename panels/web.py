@@ -100,6 +100,10 @@ class GRIDSHELL_PT_slats(GridshellPanel, bpy.types.Panel):
     bl_label = "Slats"
     bl_parent_id = "GRIDSHELL_PT_web"
 
+    @classmethod
+    def poll(cls, context):  # as its parent: its draw needs an active web
+        return super().poll(context) and active_web(context) is not None
+
     def draw(self, context):
         pg = active_web(context).gridshell
         col = self.layout.column(align=True)
