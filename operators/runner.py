@@ -69,8 +69,15 @@ UNDONE = set()
 
 @persistent
 def on_undo_redo(*_args) -> None:
-    """``undo_pre`` / ``redo_pre`` handler: every running job is stopped at its next event."""
-    UNDONE.update(RUNNING)
+    """``undo_pre`` / ``redo_pre`` handler: every running job is stopped at its
+    next event, except one waiting while its web is in Edit Mode: an undo
+    there steps through the user's edit-mode changes of the mesh the job
+    showed, and stopping the job would leave that preview beside the old
+    stored state (Propagate then refused the web as topology-edited)."""
+    for key in RUNNING:
+        obj = find_object(key)
+        if obj is None or obj.mode == "OBJECT":
+            UNDONE.add(key)
 
 
 def register() -> None:

@@ -259,3 +259,30 @@ def test_an_undo_while_a_job_runs_stops_it_without_writing(one_step_per_event):
     # the redo of the undone Propagate is still there
     assert bpy.ops.ed.redo() == {"FINISHED"}
     assert bpy.data.objects[name].gridshell.rows == 7
+
+
+def test_an_undo_in_edit_mode_while_a_job_waits_does_not_stop_it(one_step_per_event):
+    """An undo while the job waits in Edit Mode steps through the user's
+    edit-mode changes of the mesh the job showed: stopping the job there
+    left that preview (7 rows) beside the stored 6 rows, and Propagate then
+    refused the web as topology-edited."""
+    web = build(curve=make_curve(), kind="GGG")
+    runner = ops_module("runner")
+    job = ops_module("propagate").make_propagate_job(bpy.context, 2)
+    op = StandIn(job)
+    runner.RUNNING.add(job.key)
+    try:
+        drive(bpy.types.GRIDSHELL_OT_propagate, op, [TIMER] * 3)
+        bpy.ops.object.mode_set(mode="EDIT")
+        runner.on_undo_redo()  # what Blender's undo_pre calls
+        assert job.key not in runner.UNDONE
+        bpy.ops.object.mode_set(mode="OBJECT")
+        runner.on_undo_redo()  # in Object Mode the undo restores the web: the job stops
+        assert job.key in runner.UNDONE
+        runner.UNDONE.discard(job.key)
+        res = drive(bpy.types.GRIDSHELL_OT_propagate, op, [TIMER] * 200)
+    finally:
+        runner.RUNNING.discard(job.key)
+        runner.UNDONE.discard(job.key)
+    assert res[-1] == {"FINISHED"}
+    check_consistent(bpy.data.objects[web.name], 8)
