@@ -76,61 +76,85 @@ def _arr(state, key, dtype=np.float64):
     return np.array(state[key], dtype=dtype)
 
 
-#: Keys of the state an Edit Mode step leaves for undo (see
-#: :func:`follow_edit_mode_undo`): the state the step replaced, the mesh
-#: coordinates that state belongs to, and (in a state swapped back in) the
-#: mesh coordinates this state belongs to when they are not its positions.
-ALT_STATE, ALT_MESH, MESH_AT = "alt_state", "alt_mesh", "mesh_at"
-_UNDO_KEYS = (ALT_STATE, ALT_MESH, MESH_AT)
+#: Keys of the history that Edit Mode steps leave for undo (see
+#: :func:`follow_edit_mode_undo`): the state a step replaced (itself with its
+#: own ALT_STATE, and so on: the history, newest first) and the mesh
+#: coordinates it belongs to; in a state swapped back in by an undo, the
+#: newest state of the history (for a redo) and the mesh this state belongs
+#: to when it is not its positions.
+ALT_STATE, ALT_MESH, REDO_STATE, MESH_AT = "alt_state", "alt_mesh", "redo_state", "mesh_at"
+_UNDO_KEYS = (ALT_STATE, ALT_MESH, REDO_STATE, MESH_AT)
+#: Edit Mode steps kept for undo (each a whole state: a few MB at 100 x 100).
+EDIT_UNDO_DEPTH = 8
+
+
+def _value(v):
+    if hasattr(v, "to_list"):  # IDPropertyArray: copy out of the group we replace
+        return np.array(v.to_list(), dtype=np.int32 if v.typecode == "i" else np.float64)
+    if hasattr(v, "to_dict"):
+        return v.to_dict()
+    return v
 
 
 def _plain(group) -> dict:
     """A stored state as plain Python (arrays as NumPy), without its undo keys."""
-    out = {}
-    for k in group.keys():
-        if k in _UNDO_KEYS:
-            continue
-        v = group[k]
-        if hasattr(v, "to_list"):  # IDPropertyArray: copy out of the group we replace
-            v = np.array(v.to_list(), dtype=np.int32 if v.typecode == "i" else np.float64)
-        elif hasattr(v, "to_dict"):
-            v = v.to_dict()
-        out[k] = v
+    return {k: _value(group[k]) for k in group.keys() if k not in _UNDO_KEYS}
+
+
+def _history(group, depth: int = EDIT_UNDO_DEPTH) -> dict:
+    """A stored state as plain Python with its chain of earlier states
+    (ALT_STATE, ALT_MESH) down to ``depth`` of them; no redo keys."""
+    out = _plain(group)
+    if depth > 0 and ALT_STATE in group and ALT_MESH in group:
+        out[ALT_STATE] = _history(group[ALT_STATE], depth - 1)
+        out[ALT_MESH] = _value(group[ALT_MESH])
     return out
 
 
 def edit_mode_undo_record(obj, co):
     """What an operator run from Edit Mode passes to :func:`store` (``alt``):
-    the state it is about to replace and the mesh coordinates (N, 3) as the
-    user left them. None if the web has no state yet."""
+    the state it is about to replace, with the history of earlier Edit Mode
+    steps, and the mesh coordinates (N, 3) as the user left them. None if
+    the web has no state yet."""
     st = obj.get(STATE_KEY)
     if st is None or "P" not in st:
         return None
-    return _plain(st), np.ascontiguousarray(co, dtype=np.float64).reshape(-1)
+    return _history(st, EDIT_UNDO_DEPTH - 1), np.ascontiguousarray(co, dtype=np.float64).reshape(-1)
+
+
+def _shows(co32, X) -> bool:
+    X = np.asarray(X, np.float64).reshape(-1, 3)
+    return X.shape == co32.shape and np.array_equal(X.astype(np.float32), co32)
 
 
 def follow_edit_mode_undo(obj, co=None) -> bool:
     """Undo of an operator run from Edit Mode restores only the mesh in
     Blender 4.2 (its Edit Mode undo step holds the edit mesh, not the
     object's properties), so the state kept the undone result: Re-solve
-    Keeping Edits then took every vertex for an edit. If the mesh is the
-    one the state's alternative belongs to (and not the state's own), swap
-    them: the state that goes with the mesh becomes current and keeps the
-    other as its alternative, so a redo swaps back. True if it swapped."""
+    Keeping Edits then took every vertex for an edit. If the mesh is not the
+    state's own but one of the history's (a state's positions, or the mesh
+    it was left with by the user), that state becomes current, keeping the
+    newest one for a redo. True if it swapped."""
     st = obj.get(STATE_KEY)
-    if st is None or ALT_STATE not in st or ALT_MESH not in st or "P" not in st:
+    if st is None or "P" not in st or (ALT_STATE not in st and REDO_STATE not in st):
         return False
     co = webmesh.read_coords(obj.data) if co is None else co
     co32 = np.asarray(co, np.float32)
-    alt_mesh = _arr(st, ALT_MESH).reshape(-1, 3)
-    here = _arr(st, MESH_AT if MESH_AT in st else "P").reshape(-1, 3)
-    if (alt_mesh.shape != co32.shape or not np.array_equal(alt_mesh.astype(np.float32), co32)
-            or (here.shape == co32.shape and np.array_equal(here.astype(np.float32), co32))):
+    if _shows(co32, _arr(st, MESH_AT if MESH_AT in st else "P")):
         return False
-    new = _plain(st[ALT_STATE])
-    new[ALT_STATE] = _plain(st)
-    new[ALT_MESH] = here.reshape(-1)
-    new[MESH_AT] = alt_mesh.reshape(-1)
+    top = _history(st[REDO_STATE]) if REDO_STATE in st else _history(st)
+    level, at = top, None
+    while level is not None:
+        if _shows(co32, level["P"]) or (at is not None and _shows(co32, at)):
+            break
+        at, level = level.get(ALT_MESH), level.get(ALT_STATE)
+    if level is None:
+        return False
+    new = dict(level)
+    if level is not top:
+        new[REDO_STATE] = top
+    if at is not None and not _shows(co32, level["P"]):
+        new[MESH_AT] = np.asarray(at, np.float64).reshape(-1)
     obj[STATE_KEY] = new
     obj.gridshell.rows, obj.gridshell.cols = int(new["rows"]), int(new["cols"])
     return True

@@ -3,12 +3,14 @@ the usual whole-file ones: an operator run from Edit Mode, and the redo
 panel of an interactive drag."""
 from __future__ import annotations
 
+import sys
+
 import bmesh
 import numpy as np
 
 import bpy
 
-from gs_helpers import build, check_consistent, coords, make_curve
+from gs_helpers import MODULE, build, check_consistent, coords, make_curve
 
 
 def state_P(obj):
@@ -69,3 +71,42 @@ def test_undo_of_resolve_keeping_edits_in_edit_mode_restores_its_state():
     np.testing.assert_allclose(state_P(web), coords(web), rtol=0, atol=1e-6)
     assert np.abs(coords(web) - again).max() <= 1e-3  # optimizing the re-solved web, not another one
     check_consistent(web, 6)
+
+
+def test_several_edit_mode_re_solves_undo_and_redo_one_by_one():
+    """Only one replaced state was kept: after two re-solves in Edit Mode,
+    the third undo (back to the first edit) left the state of the first
+    re-solve, and the next re-solve took every vertex for an edit again
+    (Blender 4.2). The whole history of Edit Mode steps is kept."""
+    web = build(curve=make_curve(), kind="GGG")
+    name = web.name
+    bpy.ops.ed.undo_push(message="built")
+    move_in_edit_mode(web, 3 * 14 + 6, 0.1)
+    edit1 = mesh_now(bpy.data.objects[name])
+    held0 = len(bpy.data.objects[name]["gridshell_state"]["appro_ids"])
+    assert bpy.ops.gridshell.resolve_edits("EXEC_DEFAULT", True, iterations=20) == {"FINISHED"}
+    first = mesh_now(bpy.data.objects[name])
+    move_in_edit_mode(bpy.data.objects[name], 2 * 14 + 9, -0.08)
+    edit2 = mesh_now(bpy.data.objects[name])
+    assert bpy.ops.gridshell.resolve_edits("EXEC_DEFAULT", True, iterations=20) == {"FINISHED"}
+    second = mesh_now(bpy.data.objects[name])
+    W = sys.modules[f"{MODULE}.operators.webstate"]
+    for expect in (edit2, first, edit1):
+        assert bpy.ops.ed.undo() == {"FINISHED"}
+        np.testing.assert_array_equal(mesh_now(bpy.data.objects[name]), expect)
+    # redo all three: the state follows the mesh up the history again
+    for expect in (first, edit2, second):
+        assert bpy.ops.ed.redo() == {"FINISHED"}
+        np.testing.assert_array_equal(mesh_now(bpy.data.objects[name]), expect)
+    web = bpy.data.objects[name]
+    W.follow_edit_mode_undo(web, mesh_now(web))
+    np.testing.assert_allclose(state_P(web), second, rtol=0, atol=1e-6)
+    for _ in range(3):
+        assert bpy.ops.ed.undo() == {"FINISHED"}
+    np.testing.assert_array_equal(mesh_now(bpy.data.objects[name]), edit1)
+    # back at the first edit: one moved vertex, and the first run's web
+    assert bpy.ops.gridshell.resolve_edits("EXEC_DEFAULT", True, iterations=20) == {"FINISHED"}
+    web = bpy.data.objects[name]
+    assert np.abs(mesh_now(web) - first).max() <= 1e-6
+    assert len(web["gridshell_state"]["appro_ids"]) == held0 + 1
+    bpy.ops.object.mode_set(mode="OBJECT")
