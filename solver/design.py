@@ -261,6 +261,10 @@ def ignored_options(d: dict) -> list:
     return out
 
 
+#: Keys a design file may hold besides the design's own (:data:`DEFAULTS`):
+#: output flags of the command line, which the design itself ignores.
+FILE_ONLY_KEYS = ("json",)
+
 #: Design keys that name files: relative paths in a design file are taken
 #: from the file's own folder (:func:`load_config`).
 PATH_KEYS = ("curve", "curve2", "strip", "web", "guide", "out", "report")
@@ -302,8 +306,9 @@ def load_config(path: str) -> dict:
         raise InputError(f"design file {path} must hold one JSON object")
     base = os.path.dirname(os.path.abspath(path))
     for k, v in d.items():
-        if str(k).replace("_", "-") in PATH_KEYS and isinstance(v, str) and v and not os.path.isabs(v):
-            d[k] = os.path.join(base, v)
+        if str(k).replace("_", "-") in PATH_KEYS and isinstance(v, str) and v:
+            v = os.path.expanduser(v)
+            d[k] = v if os.path.isabs(v) else os.path.join(base, v)
     return d
 
 
@@ -376,6 +381,10 @@ def build_session(d: dict, log=None, warn=None):
                                reason="a guide curve must be free of inflections (paper §3.2)")
     if d["curve"] is not None:
         V0 = _read_curve(d["curve"], d["cols"], "V_0")
+        if len(V0) * max(d["rows"], 2) > MAX_VERTICES:  # a curve of that many points, no --cols
+            raise InputError(f"--rows {d['rows']} × the {len(V0):,} points of V_0 is more than the "
+                             f"{MAX_VERTICES:,} vertices this solver handles: resample it with "
+                             "--cols or give fewer --rows")
         V1 = _read_curve(d["curve2"], d["cols"], "V_1") if d["curve2"] is not None else None
         if V1 is not None and _runs_backwards(V0, V1):
             # drawn end to start: paired point by point with V_0 the strip

@@ -189,6 +189,14 @@ def test_design_file_round_trip_and_cli_keys(tmp_path):
     bad.write_text('{"kind": "GGG", "colour": 3}')
     with pytest.raises(RuntimeError, match="unknown design key"):
         bpy.ops.gridshell.load_design(filepath=str(bad))
+    # the command line's output flag 'json' is accepted as it is there (and not applied)
+    out_flag = tmp_path / "json.json"
+    out_flag.write_text('{"kind": "AGG", "json": true, "quiet": true}')
+    assert bpy.ops.gridshell.load_design(filepath=str(out_flag)) == {"FINISHED"}
+    assert gs.kind == "AGG"
+    out_flag.write_text('{"kind": "AGG", "json": "yes"}')
+    with pytest.raises(RuntimeError, match="'json' must be true or false"):
+        bpy.ops.gridshell.load_design(filepath=str(out_flag))
 
 
 def test_a_self_intersecting_web_is_warned_about(tmp_path):
