@@ -128,26 +128,34 @@ def _is_cycle(A, piece) -> bool:
 
 
 def _walk_piece(co, A, piece):
-    """The piece's vertices in the order of its edge chain, from its end
-    nearest vertex 0's place in the chain (vertex 0 itself when it is an end)."""
+    """The piece's vertices in the order of its edge chain: from vertex 0
+    when it is an end, else from the end behind it, so that the chain runs
+    through vertex 0 towards vertex 1 (the curve's own direction)."""
     S = (A + A.T).tocsr()
     S.data[:] = 1.0
     deg = np.diff(S.indptr)
     if np.any(deg[piece] > 2):
         raise InputError("the curve's modifiers make it branch (a vertex with more than two "
                          "neighbours): apply or remove them")
-    ends = piece[deg[piece] == 1]
-    start = 0 if deg[0] <= 1 else (int(ends.min()) if ends.size else 0)
-    order = [start]
-    prev, cur = -1, start
-    while True:
-        nb = S.indices[S.indptr[cur]:S.indptr[cur + 1]]
-        nxt = [int(v) for v in nb if v != prev and v != cur]
-        if not nxt or nxt[0] == start:
-            break
-        prev, cur = cur, nxt[0]
-        order.append(cur)
-    return co[np.array(order)]
+    def walk(start, prev=-1):
+        order, cur = [start], start
+        while True:
+            nb = S.indices[S.indptr[cur]:S.indptr[cur + 1]]
+            nxt = [int(v) for v in nb if v != prev and v != cur]
+            if not nxt or nxt[0] == start:
+                return order
+            prev, cur = cur, nxt[0]
+            order.append(cur)
+
+    start = 0
+    if deg[0] == 2:
+        # vertex 0 inside the chain (a merged Mirror): start at the end
+        # behind it, so that the curve still runs from 0 towards 1
+        nb0 = [int(v) for v in S.indices[S.indptr[0]:S.indptr[1]]]
+        ahead = 1 if 1 in nb0 else nb0[0]
+        behind = [v for v in nb0 if v != ahead][0]
+        start = walk(behind, prev=0)[-1]
+    return co[np.array(walk(start))]
 
 
 def read_curve(obj, depsgraph, role: str = "curve", min_points: int = 3):

@@ -843,23 +843,46 @@ def test_import_solver_loads_no_numpy_until_used():
     assert p.stdout.split() == ["False", "True"], p.stderr
 
 
-def test_ctrl_c_while_loading_is_one_line():
-    """Ctrl+C in the first 0.3 s printed a traceback ending in
-    KeyboardInterrupt, or NumPy's long ImportError."""
+def test_ctrl_c_while_loading_is_one_line(monkeypatch, capsys):
+    """Ctrl+C in the first 0.3 s (while NumPy and SciPy load) printed a
+    traceback ending in KeyboardInterrupt, or NumPy's long ImportError. The
+    import is made to raise it here, in-process: a real signal's timing
+    depends on the machine."""
+    import importlib.abc
+
+    import solver.__main__ as M
+
+    class Interrupting(importlib.abc.MetaPathFinder):
+        def find_spec(self, name, path=None, target=None):
+            if name == "solver.cli":
+                raise KeyboardInterrupt
+            return None
+
+    import solver
+
+    monkeypatch.delitem(sys.modules, "solver.cli", raising=False)
+    monkeypatch.delattr(solver, "cli", raising=False)
+    monkeypatch.setattr(sys, "meta_path", [Interrupting()] + sys.meta_path)
+    assert M._run() == 130
+    assert capsys.readouterr().err.strip() == "error: interrupted"
+
+
+def test_ctrl_c_on_the_command_line_is_one_line():
+    """The same through a real signal (a smoke test: where the signal lands
+    depends on the machine's speed)."""
     import signal
     import time
 
-    for delay in (0.1, 0.2):
-        p = subprocess.Popen([sys.executable, "-m", "solver", "evaluate", ref("GGG.obj"), "--kind",
-                              "GGG", "--cols", "36"], cwd=ROOT, stdout=subprocess.PIPE,
-                             stderr=subprocess.PIPE, text=True)
-        time.sleep(delay)
-        p.send_signal(signal.SIGINT)
-        _, err = p.communicate(timeout=60)
-        assert p.returncode in (130, 0), err  # 0: it finished first
-        assert "Traceback" not in err and "IMPORTANT" not in err, err
-        if p.returncode == 130:
-            assert err.strip().splitlines()[-1] == "error: interrupted"
+    p = subprocess.Popen([sys.executable, "-m", "solver", "evaluate", ref("GGG.obj"), "--kind",
+                          "GGG", "--cols", "36"], cwd=ROOT, stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True)
+    time.sleep(0.2)
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=60)
+    if p.returncode == -signal.SIGINT:
+        return  # before the interpreter took over SIGINT (a very slow start): nothing of ours ran
+    assert p.returncode in (130, 0), err  # 0: it finished first
+    assert "Traceback" not in err and "IMPORTANT" not in err, err
 
 
 def test_an_interrupt_inside_an_import_error_is_an_interrupt():
