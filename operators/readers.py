@@ -110,8 +110,10 @@ def first_polyline(co: np.ndarray, edges: np.ndarray):
     if n == 0:
         return co, False, 0
     edges = np.asarray(edges, np.int64).reshape(-1, 2)
-    A = coo_matrix((np.ones(len(edges)), (edges[:, 0], edges[:, 1])), shape=(n, n)).tocsr()
-    pieces, labels = connected_components(A, directed=False)
+    A = coo_matrix((np.ones(len(edges)), (edges[:, 0], edges[:, 1])), shape=(n, n))
+    S = (A + A.T).tocsr()  # symmetric adjacency, duplicate edges summed
+    S.data[:] = 1.0
+    pieces, labels = connected_components(S, directed=False)
     piece = np.flatnonzero(labels == labels[0])
     pairs = {(int(min(a, b)), int(max(a, b))) for a, b in edges}
     k = 1
@@ -119,24 +121,20 @@ def first_polyline(co: np.ndarray, edges: np.ndarray):
         k += 1
     if k == piece.size:  # the usual case: the first piece is vertices 0 .. k-1 in order
         return co[:k], k > 2 and (0, k - 1) in pairs, pieces
-    return _walk_piece(co, A, piece), _is_cycle(A, piece), pieces
-
-
-def _is_cycle(A, piece) -> bool:
-    deg = np.diff((A + A.T).tocsr().indptr)[piece]
-    return bool(piece.size > 2 and np.all(deg == 2))
-
-
-def _walk_piece(co, A, piece):
-    """The piece's vertices in the order of its edge chain: from vertex 0
-    when it is an end, else from the end behind it, so that the chain runs
-    through vertex 0 towards vertex 1 (the curve's own direction)."""
-    S = (A + A.T).tocsr()
-    S.data[:] = 1.0
     deg = np.diff(S.indptr)
+    cyclic = bool(piece.size > 2 and np.all(deg[piece] == 2))
+    return _walk_piece(co, S, deg, piece), cyclic, pieces
+
+
+def _walk_piece(co, S, deg, piece):
+    """The piece's vertices in the order of its edge chain (S: symmetric
+    adjacency, deg: its vertex degrees): from vertex 0 when it is an end,
+    else from the end behind it, so that the chain runs through vertex 0
+    towards vertex 1 (the curve's own direction)."""
     if np.any(deg[piece] > 2):
         raise InputError("the curve's modifiers make it branch (a vertex with more than two "
                          "neighbours): apply or remove them")
+
     def walk(start, prev=-1):
         order, cur = [start], start
         while True:
