@@ -37,11 +37,9 @@ def check_design(d: dict) -> None:
     ``python -m solver design --config`` refuses. A design file for the panel
     need not name an input or a row count: stand-ins fill those for the check."""
     probe = {k.replace("_", "-"): v for k, v in d.items()}
-    for key in ("curve", "strip", "web", "curve2", "guide", "out", "report") + DS.FILE_ONLY_KEYS:
+    DS.file_flags(probe)  # the command line's output flags, checked as it checks them
+    for key in DS.PATH_KEYS:
         probe.pop(key, None)
-    for key in DS.FILE_ONLY_KEYS:  # as the command line checks them
-        if key in d and not isinstance(d[key], bool):
-            raise InputError(f"'{key}' must be true or false, not {d[key]!r}")
     for key, standin in (("kind", "GGG"), ("rows", 2)):  # absent or null: the panel keeps its own
         if probe.get(key) is None:
             probe[key] = standin

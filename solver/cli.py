@@ -212,11 +212,7 @@ def cmd_design(args) -> int:
     if args.config:
         design.update(DS.load_config(args.config))
         # an output flag like quiet: a design file may set it too
-        for key in [k for k in design if k in DS.FILE_ONLY_KEYS]:
-            v = design.pop(key)
-            if not isinstance(v, bool):
-                raise InputError(f"design file {args.config}: 'json' must be true or false, not {v!r}")
-            print_json = print_json or v
+        print_json = print_json or DS.file_flags(design, args.config).get("json", False)
     from_file = {str(k).replace("_", "-") for k in design}
     for k, v in vars(args).items():
         if k in ("command", "config", "json") or v is None:

@@ -222,11 +222,9 @@ def normalize(design: dict) -> dict:
         raise InputError("--curve2 goes with --curve")
     if out["rows"] is None:
         raise InputError("no row count: give --rows M (the total number of rows)")
-    if out["cols"] is not None and out["cols"] * max(out["rows"], 2) > MAX_VERTICES:
+    if out["cols"] is not None:
         # a mistyped --cols 1000000 ran for minutes, 5 GB and growing, without a word
-        raise InputError(f"--rows {out['rows']} × --cols {out['cols']} is "
-                         f"{out['cols'] * max(out['rows'], 2):,} vertices, more than the "
-                         f"{MAX_VERTICES:,} this solver handles: check --cols and --rows")
+        _check_size(out["rows"], out["cols"], f"--cols {out['cols']}", "check --cols and --rows")
     if out["rows"] > MAX_VERTICES // 4:
         raise InputError(f"--rows {out['rows']} is far more than a web of at least 4 columns can "
                          f"have within {MAX_VERTICES:,} vertices: check --rows")
@@ -350,6 +348,28 @@ def _read_curve(path, cols, name):
     return X
 
 
+def _check_size(rows, cols, what: str, fix: str) -> None:
+    """InputError when a web of ``rows`` × ``cols`` would exceed MAX_VERTICES."""
+    n = int(cols) * max(int(rows), 2)
+    if n > MAX_VERTICES:
+        raise InputError(f"--rows {rows} × {what} is {n:,} vertices, more than the "
+                         f"{MAX_VERTICES:,} this solver handles: {fix}")
+
+
+def file_flags(d: dict, path=None) -> dict:
+    """Take the command line's output flags (:data:`FILE_ONLY_KEYS`) out of a
+    design file's dict ``d`` and return them, each checked to be true or
+    false (``path``: the file, for the message)."""
+    flags = {}
+    for key in [k for k in d if k in FILE_ONLY_KEYS]:
+        v = d.pop(key)
+        if not isinstance(v, bool):
+            where = f"design file {path}: " if path else ""
+            raise InputError(f"{where}'{key}' must be true or false, not {v!r}")
+        flags[key] = v
+    return flags
+
+
 def _runs_backwards(V0, V1) -> bool:
     """Whether V_1's ends lie nearer V_0's opposite ends than its own."""
     same = np.linalg.norm(V1[0] - V0[0]) + np.linalg.norm(V1[-1] - V0[-1])
@@ -381,10 +401,9 @@ def build_session(d: dict, log=None, warn=None):
                                reason="a guide curve must be free of inflections (paper §3.2)")
     if d["curve"] is not None:
         V0 = _read_curve(d["curve"], d["cols"], "V_0")
-        if len(V0) * max(d["rows"], 2) > MAX_VERTICES:  # a curve of that many points, no --cols
-            raise InputError(f"--rows {d['rows']} × the {len(V0):,} points of V_0 is more than the "
-                             f"{MAX_VERTICES:,} vertices this solver handles: resample it with "
-                             "--cols or give fewer --rows")
+        # a curve of that many points and no --cols
+        _check_size(d["rows"], len(V0), f"the {len(V0):,} points of V_0",
+                    "resample it with --cols or give fewer --rows")
         V1 = _read_curve(d["curve2"], d["cols"], "V_1") if d["curve2"] is not None else None
         if V1 is not None and _runs_backwards(V0, V1):
             # drawn end to start: paired point by point with V_0 the strip
