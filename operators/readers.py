@@ -115,12 +115,13 @@ def first_polyline(co: np.ndarray, edges: np.ndarray):
     S.data[:] = 1.0
     pieces, labels = connected_components(S, directed=False)
     piece = np.flatnonzero(labels == labels[0])
-    pairs = {(int(min(a, b)), int(max(a, b))) for a, b in edges}
-    k = 1
-    while (k - 1, k) in pairs:
-        k += 1
+    # the run 0, 1, ..., k-1 of edges (i, i+1), without a Python loop per edge
+    lo, hi = edges.min(axis=1), edges.max(axis=1)
+    step = np.zeros(n, bool)  # step[i]: the edge (i, i+1) exists
+    step[lo[hi - lo == 1]] = True
+    k = int(np.argmin(step)) + 1 if not step[:n - 1].all() else n
     if k == piece.size:  # the usual case: the first piece is vertices 0 .. k-1 in order
-        return co[:k], k > 2 and (0, k - 1) in pairs, pieces
+        return co[:k], bool(k > 2 and S[0, k - 1]), pieces
     deg = np.diff(S.indptr)
     cyclic = bool(piece.size > 2 and np.all(deg[piece] == 2))
     return _walk_piece(co, S, deg, piece), cyclic, pieces
