@@ -53,18 +53,27 @@ def test_grow_before_refuses_a_guide():
         list(s.grow_steps(1, before=True))
 
 
-@pytest.mark.parametrize("iterations, before", [(0, False), (4, False), (4, True)])
-def test_growth_stops_when_the_web_would_intersect_itself(iterations, before):
+@pytest.mark.parametrize("iterations, before, optimizer", [
+    (0, False, "auto"), (4, False, "auto"), (4, True, "auto"), (4, False, "lm"), (4, True, "lm")])
+def test_growth_stops_when_the_web_would_intersect_itself(iterations, before, optimizer):
     """A web rolled up on a tight cylinder: growing along the axis-crossing
     direction wraps it round onto itself; growth must stop cleanly, keeping
     the web of the last clean check (with optimization rounds, which move
-    the earlier rows too, not the folded web cut back)."""
+    the earlier rows too, not the folded web cut back).
+
+    The growth rule's fixed-damping steps diverge on this folding web (E_c
+    1 -> 200), so whether a round moves the earlier rows at all (rather than
+    keeping its start as the best state) depends on the last bits of the
+    BLAS kernels: on one CPU every round from 20 rows on kept its start.
+    LM rounds only take steps that lower the energy, so with them the kept
+    rows are sure to differ from the folded web's copy of them."""
     # rows go round a cylinder of radius 0.5 with 0.1 spacing: a full turn
     # (2 pi 0.5 = 3.14) is reached after ~31 rows, so 40 rows cross.
     P = analytic.cylinder_ggg(3, 10, h=0.1, radius=0.5)
     s, _ = DS.build_session(DS.normalize({"kind": "GGG", "web": P, "rows": 3,
                                           "approximate": "curve", "iterations": iterations}))
     s.settings.ggg_normal = "principal"
+    s.settings.optimizer = optimizer
     events, seen = [], {}
     for ev in s.grow_steps(60, before=before):
         events.append(ev)
@@ -82,7 +91,7 @@ def test_growth_stops_when_the_web_would_intersect_itself(iterations, before):
     np.testing.assert_array_equal(s.appro_ids, ids_clean)
     folded = max(seen)
     assert folded > s.P.shape[0]
-    if iterations:  # the folded web's copy of the kept rows (they are its last rows if before)
+    if optimizer == "lm":  # the folded web's copy of the kept rows (its last rows if before)
         k = s.P.shape[0]
         same_rows = seen[folded][0][-k:] if before else seen[folded][0][:k]
         assert np.abs(same_rows - P_clean).max() > 1e-6
