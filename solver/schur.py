@@ -96,12 +96,19 @@ def _position_rows(X, aux, lay: EN.Layout, pl: Plan, U=None, V=None, g=None):
     """The position residuals v . u of every interior vertex: unit vectors U
     (K, P, 3), residuals rp (K, P) and position gradients g (K, P, 3),
     g = (v - (v . u) u) / |p+ - p-| (+g at the row's slot ``plus``, -g at
-    ``minus``). U, V, g: optional output buffers."""
-    E = EN.edge_units(X, lay)
-    n = aux[:, 0:3]
-    U = np.stack([E[k][0] for k in pl.keys], axis=1, out=U)
-    length = np.stack([E[k][1] for k in pl.keys], axis=1)  # (K, P)
-    V = np.stack([n if k == 0 else aux[:, 3 * k:3 * k + 3] for k in pl.blk], axis=1, out=V)
+    ``minus``). U, V, g: optional output buffers.
+
+    The rows' vectors p+ - p- are the chords and edges of
+    :func:`solver.energy.edge_units` (``pl.keys``), taken here in one gather
+    from the stencil's slots instead of one per edge (a third of the time)."""
+    K, P = lay.K, pl.blk.size
+    S = lay.S
+    E = np.subtract(X[S[:, pl.plus]], X[S[:, pl.minus]], out=U)  # (K, P, 3), then made unit
+    length = np.sqrt(np.einsum("kpj,kpj->kp", E, E))
+    length = np.where(length > 0, length, 1e-300)  # as edge_units: a zero edge gives 0, not NaN
+    E /= length[:, :, None]
+    U = E
+    V = np.take(aux.reshape(K, -1, 3), pl.blk, axis=1, out=V)
     rp = np.einsum("kpj,kpj->kp", V, U)
     g = np.multiply(rp[:, :, None], U, out=g)
     np.subtract(V, g, out=g)
@@ -111,19 +118,19 @@ def _position_rows(X, aux, lay: EN.Layout, pl: Plan, U=None, V=None, g=None):
 
 def _apply_inverse(aux, Sinv, Dinv, d, Yn, Yb):
     """Solve H_aa z = y with the arrowhead's factors, for right-hand sides
-    in blocks: Yn (K, 3, c) on the normal, Yb (per geodesic family, K, 3, c)
-    on the binormals. Eliminating the binormals leaves S z_n = Y_n - sum_F
-    b_F (d_F^T Y_F), d_F = D_F^-1 n (the coupling b_F n^T has rank one);
-    then z_F = D_F^-1 Y_F - d_F (b_F^T z_n). Returns (z_n, [z_F])."""
+    in blocks: Yn (K, 3, c) on the normal, Yb (K, G, 3, c) on the binormals
+    of the G geodesic families; Sinv (K, 3, 3), Dinv (K, G, 3, 3) and
+    d (K, G, 3) from :func:`local_blocks`. Eliminating the binormals leaves
+    S z_n = Y_n - sum_F b_F (d_F^T Y_F), d_F = D_F^-1 n (the coupling
+    b_F n^T has rank one); then z_F = D_F^-1 Y_F - d_F (b_F^T z_n).
+    Returns (z_n (K, 3, c), z_b (K, G, 3, c))."""
+    K, G = Yb.shape[0], Yb.shape[1]
     n = aux[:, 0:3]
-    DY = [Dinv[g] @ Yb[g] for g in range(len(Dinv))]
-    rn = Yn.copy()
-    for g, dy in enumerate(DY):
-        b = aux[:, 3 + 3 * g:6 + 3 * g]
-        rn -= b[:, :, None] * np.einsum("kj,kjc->kc", n, dy)[:, None, :]
-    zn = Sinv @ rn
-    zb = [dy - d[g][:, :, None] * np.einsum("kj,kjc->kc", aux[:, 3 + 3 * g:6 + 3 * g], zn)[:, None, :]
-          for g, dy in enumerate(DY)]
+    B = aux[:, 3:3 + 3 * G].reshape(K, G, 3)
+    DY = Dinv @ Yb  # (K, G, 3, c)
+    w = (d[:, :, None, :] @ Yb)[:, :, 0, :]  # d_F^T Y_F (K, G, c)
+    zn = Sinv @ (Yn - B.transpose(0, 2, 1) @ w)
+    zb = DY - d[:, :, :, None] * (B @ zn)[:, :, None, :]
     return zn, zb
 
 
@@ -146,6 +153,9 @@ def local_blocks(X, aux, lay: EN.Layout, pl: Plan, mu: float, Jp, out, ws: Works
     system, gp = Jp^T rp and ga = Ja^T r the gradients (halved), and
     Z = H_aa^-1 [Ja_p^T | g_a] so that da = -(Z_g + Z_J (Jp dp)).
     Raises LinAlgError if an auxiliary block is singular.
+
+    The G geodesic families are handled together, as a (K, G, ...) batch:
+    one NumPy call per quantity instead of one per family.
     """
     K = lay.K
     G = len(lay.geo)
@@ -153,7 +163,7 @@ def local_blocks(X, aux, lay: EN.Layout, pl: Plan, mu: float, Jp, out, ws: Works
     scratch = ws if scratch is None else scratch
     M_out, rhs_out, gp_out, ga, Z = out
     n = aux[:, 0:3]
-    b = [aux[:, 3 + 3 * g:6 + 3 * g] for g in range(G)]
+    B = aux[:, 3:3 + 3 * G].reshape(K, G, 3)  # the binormals b_F
     U, rp, g = _position_rows(X, aux, lay, pl, ws.get("U", (K, P, 3)),
                               scratch.get("V", (K, P, 3)), scratch.get("g", (K, P, 3)))
     # position Jacobian: +-g at the two slots of every row
@@ -162,57 +172,51 @@ def local_blocks(X, aux, lay: EN.Layout, pl: Plan, mu: float, Jp, out, ws: Works
     Jp[:, rows, pl.minus] = -g
     # auxiliary blocks and gradient
     eye = np.eye(3)
+    on_b = np.array(pl.on_b, int).reshape(G, 2)  # each family's two rows
     Un = U[:, pl.on_n]  # (K, n0, 3)
     UnT = np.ascontiguousarray(Un.transpose(0, 2, 1))
-    r_nn = np.einsum("kj,kj->k", n, n) - 1.0
-    Hnn = 4.0 * _outer(n, n) + UnT @ Un + mu * eye
-    g_n = 2.0 * r_nn[:, None] * n + (UnT @ rp[:, pl.on_n, None])[:, :, 0]
+    Ub = U[:, on_b]  # (K, G, 2, 3)
+    UbT = np.ascontiguousarray(Ub.transpose(0, 1, 3, 2))
     nn = _outer(n, n)
-    Yn = np.zeros((K, 3, P + 1))
-    Yn[:, :, pl.on_n] = UnT
-    Dinv, Yb_all, d, Ub = [], [], [], []
-    diag = []  # the undamped auxiliary diagonals (the LM's Marquardt scaling)
-    for k in range(G):
-        bk, on = b[k], pl.on_b[k]
-        Uk = U[:, on]  # (K, 2, 3)
-        UkT = np.ascontiguousarray(Uk.transpose(0, 2, 1))
-        r_bb = np.einsum("kj,kj->k", bk, bk) - 1.0
-        r_nb = np.einsum("kj,kj->k", n, bk)
-        Hnn += _outer(bk, bk)
-        g_n += r_nb[:, None] * bk
-        Hbb = 4.0 * _outer(bk, bk) + UkT @ Uk + nn + mu * eye
-        diag.append(np.einsum("kii->ki", Hbb))
-        gb = 2.0 * r_bb[:, None] * bk + (UkT @ rp[:, on, None])[:, :, 0] + r_nb[:, None] * n
-        ga[:, 3 + 3 * k:6 + 3 * k] = gb
-        Yb = np.zeros((K, 3, P + 1))
-        Yb[:, :, on] = UkT
-        Yb[:, :, P] = gb
-        Di = EN.inv3(Hbb)
-        Dinv.append(Di)
-        Yb_all.append(Yb)
-        d.append((Di @ n[:, :, None])[:, :, 0])
-        Ub.append(Uk)
+    BB = B[:, :, :, None] * B[:, :, None, :]  # (K, G, 3, 3)
+    r_nn = np.einsum("kj,kj->k", n, n) - 1.0
+    r_bb = np.einsum("kgj,kgj->kg", B, B) - 1.0
+    r_nb = np.einsum("kj,kgj->kg", n, B)
+    Hnn = 4.0 * nn + UnT @ Un + BB.sum(axis=1) + mu * eye
+    g_n = (2.0 * r_nn[:, None] * n + (UnT @ rp[:, pl.on_n, None])[:, :, 0]
+           + np.einsum("kg,kgj->kj", r_nb, B))
+    Hbb = 4.0 * BB + UbT @ Ub + nn[:, None] + mu * eye  # (K, G, 3, 3)
+    gb = (2.0 * r_bb[:, :, None] * B + (UbT @ rp[:, on_b, None])[..., 0]
+          + r_nb[:, :, None] * n[:, None, :])  # (K, G, 3)
     ga[:, 0:3] = g_n
-    Yn[:, :, P] = g_n
-    diag.append(np.einsum("kii->ki", Hnn))
-    ad = np.concatenate(diag, axis=1) - mu
+    ga[:, 3:3 + 3 * G] = gb.reshape(K, 3 * G)
+    # the undamped auxiliary diagonals (the LM's Marquardt scaling)
+    ad = np.concatenate([np.einsum("kgii->kgi", Hbb).reshape(K, 3 * G),
+                         np.einsum("kii->ki", Hnn)], axis=1) - mu
     ad = ad[np.isfinite(ad)]
     ws.aux_diag_max = float(ad.max()) if ad.size else 0.0
+    Dinv = EN.inv3(Hbb.reshape(K * G, 3, 3)).reshape(K, G, 3, 3)
+    d = (Dinv @ n[:, None, :, None])[..., 0]  # (K, G, 3): D_F^-1 n
     # eliminate the binormals: rank-one updates of the normal's block
-    S = Hnn
-    for k in range(G):
-        sigma = np.einsum("kj,kj->k", n, d[k])
-        S -= sigma[:, None, None] * _outer(b[k], b[k])
+    sigma = np.einsum("kj,kgj->kg", n, d)
+    S = Hnn - np.einsum("kg,kgij->kij", sigma, BB)
     Sinv = EN.inv3(S)
     # kept for second right-hand sides with the same matrix (aux_solve)
     ws.factors = (Sinv, Dinv, d)
-    zn, zb = _apply_inverse(aux, Sinv, Dinv, d, Yn, Yb_all)  # (K, 3, P+1) each
+    # right-hand sides [Ja_p^T | g_a]: on n its rows' unit vectors, on b_F its two
+    Yn = np.zeros((K, 3, P + 1))
+    Yn[:, :, pl.on_n] = UnT
+    Yn[:, :, P] = g_n
+    Yb = np.zeros((K, G, 3, P + 1))
+    for k in range(G):
+        Yb[:, k, :, on_b[k]] = UbT[:, k].transpose(2, 0, 1)
+    Yb[:, :, :, P] = gb
+    zn, zb = _apply_inverse(aux, Sinv, Dinv, d, Yn, Yb)  # (K, 3, P+1), (K, G, 3, P+1)
     Z[:, 0:3] = zn
+    Z[:, 3:3 + 3 * G] = zb.reshape(K, 3 * G, P + 1)
     T = scratch.get("T", (K, P, P + 1))  # Ja_p Z
     T[:, pl.on_n] = Un @ zn
-    for k in range(G):
-        Z[:, 3 + 3 * k:6 + 3 * k] = zb[k]
-        T[:, pl.on_b[k]] = Ub[k] @ zb[k]
+    T[:, on_b.ravel()] = (Ub @ zb).reshape(K, 2 * G, P + 1)
     Wm = np.subtract(np.eye(P), T[:, :, :P], out=scratch.get("W", (K, P, P)))
     t = rp - T[:, :, P]
     J = Jp.reshape(K, P, 21)
@@ -260,10 +264,10 @@ def aux_solve(ws: Workspace, aux, y):
     """H_aa^-1 y (K, A) with the auxiliary blocks (and damping) of the last
     :func:`local_blocks` call that used the workspace ``ws``."""
     Sinv, Dinv, d = ws.factors
-    G = len(Dinv)
+    K, G = Dinv.shape[0], Dinv.shape[1]
     zn, zb = _apply_inverse(aux, Sinv, Dinv, d, y[:, 0:3, None],
-                            [y[:, 3 + 3 * g:6 + 3 * g, None] for g in range(G)])
-    return np.concatenate([zn[:, :, 0]] + [z[:, :, 0] for z in zb], axis=1)
+                            y[:, 3:3 + 3 * G].reshape(K, G, 3, 1))
+    return np.concatenate([zn[:, :, 0], zb.reshape(K, 3 * G)], axis=1)
 
 
 def aux_jp(U, pl: Plan, y):
