@@ -265,34 +265,41 @@ def _family_tangents(P):
 def slat_spacing(P, lines, trim, every, families):
     """Smallest distance between neighbouring kept slats of the given families
     (distance of the neighbour's vertex from the slat's tangent line at the
-    same lattice position); inf where no family has two neighbouring slats."""
+    same lattice position); inf where no family has two neighbouring slats.
+
+    Neighbours are consecutive kept lines, whatever their index gap: a
+    trim's far bound adds an edge slat closer than ``every`` lines to the
+    last counted one (``slats.kept_lines``), and pairing each line only with
+    the one ``every`` further on missed that pair (a width that made them
+    collide was accepted)."""
     m, n, _ = P.shape
     R = SL.region_mask(m, n, trim)
     T = _family_tangents(P)
     r, c = np.meshgrid(np.arange(m), np.arange(n), indexing="ij")
     best = np.inf
-    k = int(every)
     for f in families:
-        kept = set(int(i) for i in lines[f])
-        if f == "V":
-            idx, step = r, (k, 0)
-        elif f == "U":
-            idx, step = c, (0, k)
-        else:
-            idx, step = c - r, (0, k)
-        r2, c2 = r + step[0], c + step[1]
-        ok = R & (r2 < m) & (c2 < n)
-        ok &= np.isin(idx, list(kept)) & np.isin(idx + k, list(kept))
-        if not ok.any():
+        kept = np.unique(np.asarray(lines[f], int))
+        if kept.size < 2:
             continue
-        ok2 = np.zeros_like(ok)
-        ok2[ok] = R[r2[ok], c2[ok]]
-        if not ok2.any():
-            continue
-        d = P[r2[ok2], c2[ok2]] - P[ok2]
-        t = T[f][ok2]
-        dist = np.linalg.norm(_proj(d, t), axis=1)
-        best = min(best, float(dist.min()))
+        idx = r if f == "V" else (c if f == "U" else c - r)
+        # the gap from each kept line to the next kept one (0: not kept or last)
+        nxt = np.zeros(idx.shape, int)
+        pos = np.searchsorted(kept, idx)
+        on = (pos < kept.size) & (kept[np.minimum(pos, kept.size - 1)] == idx) & (pos < kept.size - 1)
+        nxt[on] = kept[pos[on] + 1] - idx[on]
+        for gap in np.unique(nxt[on]):
+            r2, c2 = (r + gap, c) if f == "V" else (r, c + gap)
+            ok = R & on & (nxt == gap) & (r2 < m) & (c2 < n)
+            if not ok.any():
+                continue
+            ok2 = np.zeros_like(ok)
+            ok2[ok] = R[r2[ok], c2[ok]]
+            if not ok2.any():
+                continue
+            d = P[r2[ok2], c2[ok2]] - P[ok2]
+            t = T[f][ok2]
+            dist = np.linalg.norm(_proj(d, t), axis=1)
+            best = min(best, float(dist.min()))
     return best
 
 

@@ -10,6 +10,7 @@ from solver import fabricate as F
 from solver import meshcheck as M
 from solver import slats as SL
 from solver import web as W
+from solver.errors import InputError
 from tests import analytic as an
 
 
@@ -266,3 +267,26 @@ def test_triangle_distance_against_sampling():
         for T in (V1[k], V2[k]):
             nrm = np.cross(T[1] - T[0], T[2] - T[0])
             assert abs(np.dot(pt[k] - T[0], nrm)) / np.linalg.norm(nrm) < 1e-9
+
+
+def test_a_trims_edge_slat_counts_for_the_spacing(cylinder):
+    """A trim's far row is an edge slat closer than ``every`` rows to the last
+    counted one (rows 3, 6, ..., 33 and 35 for every 3 in V:3:35): the
+    spacing is that pair's, and a width between the two is refused (it was
+    accepted: only pairs ``every`` lines apart were measured)."""
+    P, _ = cylinder
+    m, n = P.shape[:2]
+    trim = SL.parse_trim("V:3:35")
+    lines = SL.kept_lines(m, n, 3, trim=trim)
+    assert list(lines["V"][-2:]) == [33, 35]
+    sp_trim = F.slat_spacing(P, lines, trim, 3, ["V"])
+    sp_three = F.slat_spacing(P, SL.kept_lines(m, n, 3), {}, 3, ["V"])
+    sp_two = F.slat_spacing(P, SL.kept_lines(m, n, 2), {}, 2, ["V"])
+    assert sp_trim == pytest.approx(sp_two, rel=1e-9)
+    assert sp_two == pytest.approx(2 / 3 * sp_three, rel=0.02)
+    # fabricate refuses a width at the smallest spacing of all families
+    sp_all = F.slat_spacing(P, lines, trim, 3, list(W.FAMILIES))
+    assert sp_all <= sp_trim
+    with pytest.raises(InputError, match="spacing"):
+        F.fabricate(P, "GGG", every=3, trim="V:3:35", width=1.01 * sp_all)
+    F.fabricate(P, "GGG", every=3, trim="V:3:35", width=0.9 * sp_all)
