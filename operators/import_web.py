@@ -10,23 +10,35 @@ import bpy
 from bpy.props import EnumProperty, IntProperty, StringProperty
 from bpy_extras.io_utils import ImportHelper
 
+from ..solver import curves as CV
 from ..solver import design as DS
 from ..solver import objio
+from ..solver import web as W
 from ..solver.errors import InputError
 from . import webmesh, webstate
 from .props import KIND_ITEMS
 from .runner import error_line
 
 
-def import_web(context, filepath, cols=None, kind=None, faces=None):
+def import_web(context, filepath, cols=None, kind=None, faces=None, notes=None):
     """Read ``filepath`` and make a web object; returns it. InputError on a bad
-    file (nothing is created then)."""
+    file (nothing is created then). A web whose W runs on the mirrored
+    diagonal (r, c) -> (r+1, c-1), as the paper's AGG.obj, has its rows
+    reversed into the main orientation every operator assumes (optimizing
+    it as it was would pull it towards the wrong diagonal); ``notes`` (a
+    list) gets a line saying so."""
     gs = context.scene.gridshell
     P, header = objio.read_web_obj(filepath, cols=cols, kind=kind)
     kind = header["kind"] or kind
     if kind is None:
         raise InputError(f"'{os.path.basename(filepath)}' does not say which kind of web it "
                                "is (no gridshell-web header): choose GGG, AGG or AAG")
+    base = os.path.basename(filepath)
+    CV.check_web(P, name=f"'{base}'")
+    P, diagonal = DS.orient_web(P, W.check_kind(kind), "auto" if P.shape[0] >= 3 else "main")
+    if diagonal == "mirrored" and notes is not None:
+        notes.append(f"Note: W runs on the mirrored diagonal in '{base}': its rows were reversed, "
+                     f"so column c of the file is column {P.shape[1] - 1} - c of the web")
     d = DS.normalize({"kind": kind, "web": P, "rows": P.shape[0], "diagonal": "main",
                       "iterations": gs.iterations, "tolerance": gs.tolerance})
     session, _ = DS.build_session(d)
@@ -62,13 +74,16 @@ class GRIDSHELL_OT_import_web(bpy.types.Operator, ImportHelper):
 
     def execute(self, context):
         t0 = time.perf_counter()
+        notes = []
         try:
             obj = import_web(context, self.filepath, cols=self.cols or None,
-                             kind=None if self.kind == "FILE" else self.kind)
+                             kind=None if self.kind == "FILE" else self.kind, notes=notes)
         except Exception as exc:  # noqa: BLE001
             self.report({"ERROR"}, error_line(exc))
             return {"CANCELLED"}
         webstate.evaluate_and_show(obj, None, time.perf_counter() - t0)
+        for line in notes:
+            self.report({"INFO"}, line)
         self.report({"INFO"}, f"Imported {webstate.summary(obj)} from {self.filepath}")
         return {"FINISHED"}
 

@@ -15,8 +15,10 @@ import sys
 
 import numpy as np
 
+from . import curves as CV
 from . import design as DS
 from . import objio
+from . import web as W
 from .energy import evaluate
 from .errors import InputError
 from .optimize import Weights
@@ -118,6 +120,10 @@ def _fabricate_parser(sub):
     A("--kind", type=str.upper, choices=DS.CHOICES["kind"],
       help="web type (required unless the file's header names it)")
     A("--cols", type=int, help="row length of web files without a gridshell-web header")
+    A("--diagonal", choices=DS.CHOICES["diagonal"], default="auto",
+      help="diagonal W runs on: main (r,c)->(r+1,c+1), mirrored (r,c)->(r+1,c-1) or auto "
+           "(default: the one with the lower E_c; a mirrored web's columns are numbered "
+           "from the other end)")
     A("--every", type=int, default=1, metavar="K",
       help="keep every k-th polyline of each family (default 1)")
     A("--trim", help="keep index ranges, e.g. V:2:30,U:3:20,W:-5:5")
@@ -143,16 +149,22 @@ def cmd_fabricate(args) -> int:
     kind = args.kind or header.get("kind")
     if not kind:
         raise InputError(f"{args.web} has no gridshell-web header: give --kind GGG, AGG or AAG")
+    # the slats follow W = (r, c) -> (r+1, c+1): a web on the mirrored
+    # diagonal (the paper's AGG.obj) gave W slats along the wrong diagonal
+    CV.check_web(P, name=f"web file {args.web!r}")
+    P, diagonal = DS.orient_web(P, W.check_kind(kind), args.diagonal, header, _stderr)
     fab = fabricate(P, kind, every=args.every, trim=args.trim, width=args.width,
                     thickness=args.thickness, material=args.material, unit_scale=args.unit_scale,
                     shift=args.shift, name=f"web file {args.web!r}")
+    fab.diagonal = diagonal
     outdir.write(args.out, cutfiles.all_files(fab, P))  # everything built before anything is written
     for line in fab.check_warnings():  # the files are written, but say they are not buildable
         _stderr(line)
     if args.json:
         rep = fab.report()
-        print(json.dumps(_jsonable({k: rep[k] for k in ("counts", "total_length", "worst_deviation",
-                                                       "worst_stress", "failures", "checks")})))
+        print(json.dumps(_jsonable({**{k: rep[k] for k in ("counts", "total_length", "worst_deviation",
+                                                          "worst_stress", "failures", "checks")},
+                                    "diagonal": fab.diagonal})))
     return 0
 
 

@@ -377,6 +377,36 @@ def _runs_backwards(V0, V1) -> bool:
     return bool(crossed < same)
 
 
+def orient_web(P, kind: str, diagonal: str = "auto", header=None, warn=None):
+    """A web read from a file in the main orientation (W = (r, c) -> (r+1, c+1)),
+    which everything downstream assumes.
+
+    diagonal: "main", "mirrored" (W = (r, c) -> (r+1, c-1): each row is
+    reversed, :func:`solver.web.mirror`) or "auto": the diagonal with the
+    lower E_c for webs of 3+ rows, main for a 2-row strip (no interior
+    vertex to tell them apart; said in a note unless our header, which is
+    always main, is there). header: the file's header dict. Returns
+    (P, "main" | "mirrored"); a mirrored web comes back with its columns
+    renumbered c -> cols - 1 - c, and ``warn`` is told so."""
+    header = header or {}
+    diag = diagonal
+    if diag == "auto":
+        diag = "main"
+        if P.shape[0] == 2 and warn and header.get("rows") is None:
+            warn("note: --diagonal auto takes the main diagonal (r, c) -> (r+1, c+1) for a "
+                 "2-row strip; --diagonal mirrored gives the other orientation")
+        if P.shape[0] >= 3:
+            from .energy import evaluate
+            diag = evaluate(P, kind, "auto").diagonal
+            if diag == "mirrored" and warn:
+                warn("note: W runs on the mirrored diagonal (r, c) -> (r+1, c-1) in this web: "
+                     "its rows are reversed, so column c of the file is column "
+                     f"{P.shape[1] - 1} - c here (--diagonal main keeps the file's order)")
+    if diag == "mirrored":
+        P = W.mirror(P)
+    return P, diag
+
+
 def build_session(d: dict, log=None, warn=None):
     """Build the :class:`WebSession` of a normalized design; returns
     (session, info) with info = {"reversed", "diagonal"}. ``log`` gets
@@ -449,19 +479,7 @@ def build_session(d: dict, log=None, warn=None):
         # the energy's unit edges undefined (every solver step is rejected)
         # and a web on one line has no surface; both ran to exit 0 before
         CV.check_web(P, name="the web" if path == "the input web" else f"web file {path!r}")
-        diag = d["diagonal"]
-        if diag == "auto":
-            diag = "main"
-            if P.shape[0] == 2 and warn and header.get("rows") is None:
-                # a strip has no interior vertex to test the diagonals on (a
-                # file with our header is in the main orientation: no note)
-                warn("note: --diagonal auto takes the main diagonal (r, c) -> (r+1, c+1) for a "
-                     "2-row strip; --diagonal mirrored gives the other orientation")
-            if P.shape[0] >= 3:
-                from .energy import evaluate
-                diag = evaluate(P, kind, "auto").diagonal
-        if diag == "mirrored":
-            P = W.mirror(P)
+        P, diag = orient_web(P, kind, d["diagonal"], header, warn)
         info["diagonal"] = diag
         column = None
         if guide_pts is not None:

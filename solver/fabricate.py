@@ -367,6 +367,9 @@ class Fabrication:
     slats: list
     nodes: list
     checks: dict
+    #: the diagonal W ran on in the input ("mirrored": its columns were
+    #: renumbered c -> cols - 1 - c, see solver.design.orient_web)
+    diagonal: str = "main"
 
     def check_warnings(self) -> list:
         """One line per kind of problem the checks found (flipped or crossing
@@ -407,6 +410,7 @@ class Fabrication:
             "material": None if self.material is None else
             {"E_GPa": self.material[0], "sigma_MPa": self.material[1]},
             "unit_scale": self.unit_scale, "shift": self.shift, "slat_spacing": self.spacing,
+            "diagonal": self.diagonal,
             "counts": {"slats": len(self.slats), "nodes": len(self.nodes), **fam_count},
             "total_length": {**fam_len, "all": float(sum(fam_len.values()))},
             "worst_deviation": None if worst is None else

@@ -138,6 +138,31 @@ def test_import_export_round_trip(tmp_path):
     check_consistent(web, 6, 12)
 
 
+def test_import_a_web_on_the_mirrored_diagonal(tmp_path):
+    """A web file whose W runs (r, c) -> (r+1, c-1) (the paper's AGG.obj) was
+    imported as it was, so every operator took the wrong diagonal (its E_c
+    shown as 0.3, Optimize pulling it off its surface). It is imported in
+    the main orientation, with a note."""
+    S = solver()
+    P = S.design.run({"kind": "AAG", "curve": np.array(ARC), "cols": 12, "rows": 5})[0].P
+    src = tmp_path / "mirrored.obj"
+    S.objio.write_web_obj(str(src), S.web.mirror(P), "AAG")
+    notes = []
+    mod = sys.modules[MODULE + ".operators.import_web"]
+    web = mod.import_web(bpy.context, str(src), notes=notes)
+    mod.webstate.evaluate_and_show(web, None, 0.0)  # as the operator does
+    check_consistent(web, 5, 12)
+    assert np.array_equal(stored_P(web), P)
+    assert len(notes) == 1 and "mirrored diagonal" in notes[0] and "column 11 - c" in notes[0]
+    assert S.energy.evaluate(stored_P(web), "AAG").E_c < 1e-8
+    # a file in the main orientation gets no note
+    main = tmp_path / "main.obj"
+    S.objio.write_web_obj(str(main), P, "AAG")
+    notes = []
+    assert np.array_equal(stored_P(mod.import_web(bpy.context, str(main), notes=notes)), P)
+    assert notes == []
+
+
 def test_import_headerless_file_needs_cols_and_kind(tmp_path):
     S = solver()
     P = S.design.run({"kind": "GGG", "curve": np.array(ARC), "cols": 10, "rows": 4})[0].P

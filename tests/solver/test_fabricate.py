@@ -496,3 +496,37 @@ def test_nodes_csv_keeps_full_precision_far_from_the_origin():
         r, c = int(f[ir]), int(f[ic])
         xyz = np.array([float(v) for v in f[ix:ix + 3]])
         assert np.array_equal(xyz, P[r, c])
+
+
+def test_cli_fabricates_a_web_on_the_mirrored_diagonal(tmp_path):
+    """A web file whose W runs (r, c) -> (r+1, c-1), as the paper's AGG.obj:
+    its W slats followed the other diagonal (deviation ~9x the width, every
+    W slat failing, exit 0 and no word). --diagonal auto finds the
+    diagonal, as evaluate does, and the slats are those of the web in the
+    main orientation; --diagonal main keeps the file's order (and its wrong
+    W slats)."""
+    from solver import web as W
+    # an exact AAG web on a catenoid (on a cylinder both diagonals would be
+    # geodesic and the wrong one would not show)
+    P = an.catenoid_aag(14, 12)
+    straight, mirrored = tmp_path / "main.obj", tmp_path / "mirrored.obj"
+    objio.write_web_obj(straight, P, "AAG")
+    objio.write_web_obj(mirrored, W.mirror(P), "AAG")
+    args = ("--every", 2, "--width", 0.01, "--json")
+    a = run(straight, *args, "--out", tmp_path / "a")
+    b = run(mirrored, *args, "--out", tmp_path / "b")
+    c = run(mirrored, *args, "--diagonal", "main", "--out", tmp_path / "c")
+    assert a.returncode == b.returncode == c.returncode == 0, (a.stderr, b.stderr, c.stderr)
+    ja, jb, jc = (json.loads(r.stdout) for r in (a, b, c))
+    assert (ja["diagonal"], jb["diagonal"], jc["diagonal"]) == ("main", "mirrored", "main")
+    assert "mirrored diagonal" in b.stderr and "column c of the file is column 11 - c" in b.stderr
+    assert "mirrored" not in a.stderr
+    assert jb["counts"] == ja["counts"]
+    for f in ("V", "U", "W", "all"):
+        assert jb["total_length"][f] == pytest.approx(ja["total_length"][f], rel=1e-12)
+    assert jb["worst_deviation"]["deviation"] == pytest.approx(ja["worst_deviation"]["deviation"],
+                                                              rel=1e-6, abs=1e-12)
+    rep = json.loads((tmp_path / "b" / "report.json").read_text())
+    assert rep["diagonal"] == "mirrored"
+    # kept in the file's order, the W slats run on the wrong diagonal
+    assert jc["worst_deviation"]["deviation"] > 100 * max(ja["worst_deviation"]["deviation"], 1e-6)
