@@ -147,7 +147,7 @@ def begin(op, context, event):
     op._t0 = time.perf_counter()
     op._oneshot = False
     op._moves = 0
-    runner.RUNNING.add(op._obj_key)
+    runner.track(op._obj_key, op, abort)
     if event is not None and event.type == "LEFTMOUSE" and event.value == "PRESS":
         op._oneshot = True  # the tool: this click picks (or pins)
         return modal(op, context, event)
@@ -156,9 +156,21 @@ def begin(op, context, event):
 
 
 def _end(op, context):
-    runner.RUNNING.discard(op._obj_key)
+    runner.untrack(op._obj_key)
     _status(context, None)
     _redraw(context)
+
+
+def abort(op, context):
+    """End the drag restoring the web as it was at the press, as Esc does
+    (:func:`runner.stop_all`, when the add-on is disabled mid-drag)."""
+    tool: DL.DragTool = op._tool
+    if tool.drag is not None and not tool.drag.done:
+        tool.drag.cancel()
+    restored = _restore(op, context)
+    _end(op, context)
+    return "INFO", (f"Drag Web Vertex on '{op._obj_name}' cancelled: "
+                    + ("the web is as it was" if restored else "its mesh was edited during the drag: Reset"))
 
 
 def _web(op):

@@ -80,6 +80,44 @@ def on_undo_redo(*_args) -> None:
             UNDONE.add(key)
 
 
+#: The live modal operators (solver jobs and drags) by web key, each with the
+#: function that ends it cleanly. Disabling the
+#: add-on (or Reload Scripts) frees a modal operator without calling its
+#: cancel(), and this module outlives the disable: its key stayed in RUNNING,
+#: so every operator refused that web until Blender restarted, with the
+#: job's timer, progress bar and status text left behind.
+LIVE = {}
+
+
+def track(key, op, stop) -> None:
+    """Note a live modal operator on the web ``key`` (:data:`LIVE`);
+    ``stop(op, context)`` ends it and returns (level, message)."""
+    RUNNING.add(key)
+    LIVE[key] = (op, stop)
+
+
+def untrack(key) -> None:
+    RUNNING.discard(key)
+    LIVE.pop(key, None)
+
+
+def stop_all(context) -> list:
+    """End every live modal operator as Esc would (a job keeps its best
+    state, a drag restores the web) and forget them all; returns one line
+    per operator for the console."""
+    lines = []
+    for key, (op, stop) in list(LIVE.items()):
+        try:
+            lines.append(stop(op, context)[1])
+        except Exception as exc:  # noqa: BLE001 - the others must still stop
+            lines.append(f"could not stop the work on a web cleanly ({type(exc).__name__}: {exc}); "
+                         "Reset restores the web's stored state")
+    LIVE.clear()
+    RUNNING.clear()
+    UNDONE.clear()
+    return lines
+
+
 def register() -> None:
     for handlers in (bpy.app.handlers.undo_pre, bpy.app.handlers.redo_pre):
         if on_undo_redo not in handlers:
@@ -87,10 +125,11 @@ def register() -> None:
 
 
 def unregister() -> None:
+    for line in stop_all(bpy.context):
+        print(f"Gridshell Webs (disabled): {line}")
     for handlers in (bpy.app.handlers.undo_pre, bpy.app.handlers.redo_pre):
         if on_undo_redo in handlers:
             handlers.remove(on_undo_redo)
-    UNDONE.clear()
 
 
 class Job:
@@ -233,7 +272,7 @@ def start_modal(op, context, job: Job):
     """Begin modal work (``invoke``): timer, progress, first preview."""
     op._job = job
     UNDONE.discard(job.key)  # an undo before this job started is not this job's
-    RUNNING.add(job.key)
+    track(job.key, op, stop_job)
     wm = context.window_manager
     op._timer = wm.event_timer_add(TIMER_INTERVAL, window=context.window)
     wm.progress_begin(0, 100)
@@ -249,7 +288,7 @@ def _status(context, text):
 
 
 def _cleanup(op, context):
-    RUNNING.discard(op._job.key)
+    untrack(op._job.key)
     wm = context.window_manager
     timer = getattr(op, "_timer", None)
     if timer is not None:
@@ -285,12 +324,9 @@ def modal_event(op, context, event):
             else:
                 return {"PASS_THROUGH"}
         if event.type == "ESC" and event.value == "PRESS":
-            job.cancel()
-            job.show()
-            _cleanup(op, context)
-            job.finish_cb(context, job)
-            op.report({"WARNING"}, "Stopped: " + job.finish_message)
-            return {"FINISHED"}
+            level, message = stop_job(op, context)
+            op.report({level}, message)
+            return {"FINISHED"} if level == "WARNING" else {"CANCELLED"}
         if event.type == "TIMER":
             done = job.advance()
             job.show()
@@ -313,6 +349,26 @@ def modal_event(op, context, event):
     if event.type == "Z" and (event.ctrl or getattr(event, "oskey", False)):
         return {"RUNNING_MODAL"}  # no undo while the solver runs
     return {"PASS_THROUGH"}
+
+
+def stop_job(op, context):
+    """Stop ``op``'s job keeping its best state, as Esc does (also from
+    :func:`stop_all`); returns (report level, message). A job waiting in
+    Edit Mode first takes the web back to Object Mode, as Esc there does;
+    a job whose web cannot be written undoes what it showed."""
+    job: Job = op._job
+    try:
+        if job.paused():
+            _leave_edit_mode(context, job.obj())
+        job.cancel()
+        job.show()
+    except Exception as exc:  # noqa: BLE001 - e.g. the web was deleted
+        _cleanup(op, context)
+        job.fail_cb(context, job)
+        return "ERROR", error_line(exc)
+    _cleanup(op, context)
+    job.finish_cb(context, job)
+    return "WARNING", "Stopped: " + job.finish_message
 
 
 def _leave_edit_mode(context, obj) -> None:

@@ -675,3 +675,25 @@ def test_drag_tool_is_in_the_toolbar():
         props = tool.operator_properties("gridshell.drag_vertex")
         assert props.iterations == 3 and props.approximate
         assert bpy.ops.wm.tool_set_by_id(name="builtin.select_box") == {"FINISHED"}
+
+
+def test_disabling_the_addon_mid_drag_restores_the_web():
+    """Disabling the add-on (or Reload Scripts) frees a modal operator without
+    its cancel(): the drag's web stayed marked as busy until Blender
+    restarted, so every operator refused it, and kept the drag's last
+    coordinates. The drag now ends as Esc ends it."""
+    import addon_utils
+
+    web = build(curve=make_curve(), kind="GGG")
+    before = co32(web)
+    x, y = screen_xy(web, V)
+    op = StandIn()
+    res = drive(op, [ev("LEFTMOUSE", "PRESS", x, y)] + [ev("MOUSEMOVE", x=x + 8 * k, y=y) for k in (1, 2)])
+    assert res[-1] == {"RUNNING_MODAL"} and np.abs(co32(web) - before).max() > 1e-4
+    addon_utils.disable(MODULE)
+    addon_utils.enable(MODULE, default_set=True)
+    runner = sys.modules[f"{MODULE}.operators.runner"]
+    assert not runner.RUNNING and not runner.LIVE
+    assert np.array_equal(co32(web), before)
+    assert bpy.ops.gridshell.propagate(rows=1) == {"FINISHED"}
+    check_consistent(web, 7)

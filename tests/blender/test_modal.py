@@ -286,3 +286,30 @@ def test_an_undo_in_edit_mode_while_a_job_waits_does_not_stop_it(one_step_per_ev
         runner.UNDONE.discard(job.key)
     assert res[-1] == {"FINISHED"}
     check_consistent(bpy.data.objects[web.name], 8)
+
+
+def test_disabling_the_addon_mid_job_stops_it_and_keeps_the_best_state(one_step_per_event):
+    """Disabling the add-on (or Reload Scripts) frees a modal operator without
+    its cancel(): the web stayed marked as busy until Blender restarted
+    (Propagate, Optimize and Reset refused it) and kept the job's preview
+    beside the old stored state. The job now stops as Esc stops it."""
+    import addon_utils
+
+    web = build(curve=make_curve(), kind="GGG")
+    runner = ops_module("runner")
+    job = ops_module("propagate").make_propagate_job(bpy.context, 5)
+    op = StandIn(job)
+    runner.track(job.key, op, runner.stop_job)  # what start_modal does besides the window's timer
+    res = drive(bpy.types.GRIDSHELL_OT_propagate, op, [TIMER] * 12)
+    assert res[-1] == {"RUNNING_MODAL"}
+    shown = len(web.data.vertices) // 14
+    assert 6 < shown < 11
+    addon_utils.disable(MODULE)
+    addon_utils.enable(MODULE, default_set=True)
+    runner = ops_module("runner")
+    assert not runner.RUNNING and not runner.LIVE
+    rows = web.gridshell.rows
+    assert 6 < rows < 11  # the rows grown so far were kept, as Esc keeps them
+    check_consistent(web, rows)
+    assert bpy.ops.gridshell.propagate(rows=1) == {"FINISHED"}
+    check_consistent(web, rows + 1)
