@@ -303,10 +303,18 @@ def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     try:
         if args.command == "design":
-            return cmd_design(args)
-        if args.command == "fabricate":
-            return cmd_fabricate(args)
-        return cmd_evaluate(args)
+            code = cmd_design(args)
+        elif args.command == "fabricate":
+            code = cmd_fabricate(args)
+        else:
+            code = cmd_evaluate(args)
+        sys.stdout.flush()  # here, so that a closed pipe is caught below, not at exit
+        return code
+    except BrokenPipeError:
+        # stdout's reader went away (`evaluate ... | head`): no traceback; the
+        # rest of the output goes nowhere (the recipe of Python's signal docs)
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
     except InputError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT

@@ -911,3 +911,23 @@ def test_a_bent_three_point_curve_is_enough_when_resampled(tmp_path):
     p = solver("design", "--kind", "GGG", "--curve", c, "--rows", 3, "--out", tmp_path / "X.obj")
     assert_bad_input(p, tmp_path / "X.obj")  # without resampling, 4 points are needed
     assert "at least 4" in p.stderr and "--cols" in p.stderr
+
+
+def test_a_closed_stdout_ends_quietly(tmp_path):
+    """``evaluate ... | head`` where the reader has gone before the output:
+    exit 141 (as a tool killed by SIGPIPE) without the BrokenPipeError
+    traceback Python prints by default."""
+    web = tmp_path / "web.obj"
+    from solver import objio
+    from tests import analytic
+    objio.write_web_obj(web, analytic.cylinder_ggg(6, 8), "GGG")
+    r, w = os.pipe()
+    os.close(r)  # nobody will read
+    env = dict(os.environ, OPENBLAS_NUM_THREADS="1")
+    try:
+        p = subprocess.run([sys.executable, "-m", "solver", "evaluate", str(web)], cwd=ROOT,
+                           stdout=w, stderr=subprocess.PIPE, text=True, timeout=120, env=env)
+    finally:
+        os.close(w)
+    assert p.returncode == 141, p.stderr
+    assert p.stderr == ""
