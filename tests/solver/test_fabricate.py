@@ -355,7 +355,8 @@ def test_cli_writes_the_five_files(tmp_path):
     assert rep["worst_deviation"]["deviation"] == pytest.approx(max(float(x["deviation"]) for x in rows), rel=1e-7)
     assert rep["worst_stress"]["stress_MPa"] == pytest.approx(max(float(x["stress"]) for x in rows), rel=1e-7)
     assert rep["failures"] == [x["slat"] for x in rows if x["pass"] == "false"]
-    assert rep["checks"] == {"flipped_faces": [], "self_intersections": [], "slat_collisions": []}
+    assert rep["checks"] == {"flipped_faces": [], "self_intersections": [], "slat_collisions": [],
+                             "loose_slats": []}
     for s in rep["slats"]:
         assert len(per_slat.get(s["slat"], [])) == s["nodes"]
 
@@ -530,3 +531,20 @@ def test_cli_fabricates_a_web_on_the_mirrored_diagonal(tmp_path):
     assert rep["diagonal"] == "mirrored"
     # kept in the file's order, the W slats run on the wrong diagonal
     assert jc["worst_deviation"]["deviation"] > 100 * max(ja["worst_deviation"]["deviation"], 1e-6)
+
+
+def test_slats_crossing_fewer_than_two_others_are_named():
+    """The stubs that every k leaves at the corners cross one other slat or
+    none: nothing holds them to the grid, and they were written as ordinary
+    pieces (stress 0, pass). checks' loose_slats names them, with a warning."""
+    P = an.catenoid_aag(20, 23)
+    full = F.fabricate(P, "AAG", every=1, width=0.005)
+    assert full.checks["loose_slats"] == [] and full.check_warnings() == []
+    fab = F.fabricate(P, "AAG", every=3, width=0.005)
+    loose = [s.id for s in fab.slats if len(s.node_pos) < 2]
+    assert loose and fab.checks["loose_slats"] == loose
+    assert all(s.family == "W" for s in fab.slats if s.id in loose)  # the corners' short diagonals
+    assert all(len(s.node_pos) >= 2 for s in fab.slats if s.id not in loose)
+    (w,) = fab.check_warnings()
+    assert f"{len(loose)} slats cross fewer than 2 others" in w and loose[0] in w
+    assert fab.report()["checks"]["loose_slats"] == loose

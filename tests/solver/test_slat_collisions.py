@@ -224,7 +224,7 @@ def test_fabrication_report_lists_slat_collisions():
     # an exact web: an empty list; check=False: empty lists
     Q, NQ = an.cylinder_ggg(14, 16), an.cylinder_ggg_normals(14, 16)
     assert F.fabricate(Q, "GGG", normals=NQ).checks == {"flipped_faces": [], "self_intersections": [],
-                                                        "slat_collisions": []}
+                                                        "slat_collisions": [], "loose_slats": []}
     assert F.fabricate(P, "GGG", width=0.4 * d, normals=N, check=False).checks["slat_collisions"] == []
 
 
