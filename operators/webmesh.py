@@ -184,11 +184,20 @@ def new_web_object(context, name: str, P: np.ndarray, faces: str):
 
 def select_only(context, obj) -> None:
     """Make ``obj`` the active, only selected object (selection is view-layer
-    state, not object data)."""
+    state, not object data). An object outside the context's view layer (the
+    user switched scene while a job ran, or excluded its collection) is
+    left unselected: Blender refuses to select it, and that refusal at the
+    end of a Build Web job removed the finished web as a failed one."""
     vl = context.view_layer
+    if vl.objects.get(obj.name) != obj:
+        return
+    try:
+        obj.select_set(True)
+    except RuntimeError:  # an excluded collection: the view layer's list lags behind
+        return
     for o in context.selected_objects:
-        o.select_set(False)
-    obj.select_set(True)
+        if o != obj:
+            o.select_set(False)
     vl.objects.active = obj
 
 

@@ -109,6 +109,40 @@ def test_modal_build_creates_the_web_and_esc_keeps_it(one_step_per_event):
     assert bpy.context.active_object == web
 
 
+@pytest.mark.parametrize("away", ["scene", "exclude"])
+def test_a_build_that_ends_out_of_sight_keeps_its_web(one_step_per_event, away):
+    """The user switches scene, or excludes the web's collection, while Build
+    Web runs: selecting the finished web then raised (it is not in the view
+    layer), and the job removed it as a failed one."""
+    cu = make_curve()
+    gs = bpy.context.scene.gridshell
+    gs.curve, gs.cols, gs.rows = cu, 14, 8
+    home = bpy.context.window.scene
+    job = ops_module("build_web").make_build_job(bpy.context)
+    web = bpy.data.objects["Arc Web"]
+    op = StandIn(job)
+    drive(bpy.types.GRIDSHELL_OT_build_web, op, [TIMER] * 3)
+    other = None
+    if away == "scene":
+        other = bpy.data.scenes.new("Elsewhere")
+        bpy.context.window.scene = other
+    else:
+        coll = bpy.data.collections.new("Work")
+        home.collection.children.link(coll)
+        home.collection.objects.unlink(web)
+        coll.objects.link(web)
+        bpy.context.view_layer.layer_collection.children["Work"].exclude = True
+    res = drive(bpy.types.GRIDSHELL_OT_build_web, op, [TIMER] * 3000)
+    assert res[-1] == {"FINISHED"}, op.reports
+    bpy.context.window.scene = home
+    if away == "exclude":
+        bpy.context.view_layer.layer_collection.children["Work"].exclude = False
+    assert bpy.data.objects.get("Arc Web") == web
+    check_consistent(web, 8)
+    if other is not None:
+        bpy.data.scenes.remove(other)
+
+
 def test_a_failure_while_building_leaves_no_objects(one_step_per_event):
     cu = make_curve()
     bpy.context.scene.gridshell.curve = cu
