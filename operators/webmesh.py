@@ -189,11 +189,9 @@ def select_only(context, obj) -> None:
     left unselected: Blender refuses to select it, and that refusal at the
     end of a Build Web job removed the finished web as a failed one."""
     vl = context.view_layer
-    if vl.objects.get(obj.name) != obj:
-        return
     try:
         obj.select_set(True)
-    except RuntimeError:  # an excluded collection: the view layer's list lags behind
+    except RuntimeError:  # not in this view layer (a new object is, before its list updates)
         return
     for o in context.selected_objects:
         if o != obj:
