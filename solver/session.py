@@ -258,53 +258,71 @@ class WebSession:
         # the folded web (which was seen to keep the fold)
         clean, suspect, checked = self._snapshot(), False, False
         self.stopped = None
-        for k in range(rows):
-            t0 = time.perf_counter()
-            q = PR.propagate_row(self.P, self.kind, method=st.propagation, sweeps=st.sweeps,
-                                 ggg_normal=st.ggg_normal, reverse=before)
-            if not np.all(np.isfinite(q)):
-                raise InputError(f"propagation of row {self.shape[0]} failed (non-finite vertices)")
-            if before:
-                self.P = np.concatenate([q[None], self.P], axis=0)
-                self.appro_ids = self.appro_ids + n
-                self.aux = None  # interior vertices are renumbered
-            else:
-                self.P = np.concatenate([self.P, q[None]], axis=0)
-            self.seconds["propagation"] += time.perf_counter() - t0
-            yield ("row", self.shape[0])
-            last = k == rows - 1
-            if st.iterations > 0 and ((k + 1) % max(st.optimize_every, 1) == 0 or last):
-                # Growth rounds do not stop on E_c: a web whose E_c is already
-                # small may still be far from fair, and fairness is what keeps
-                # the next rows stable (stopping on E_c gave 5x worse fairness
-                # and a larger web on curve5). They stop when the total energy
-                # settles (GROW_RTOL) or at the iteration cap.
-                rtol = GROW_RTOL if st.tolerance > 0 else 0.0
-                for rec in self.optimize_steps(st.iterations, rule=rule, tolerance=0.0,
-                                               rtol=rtol, min_iterations=GROW_MIN_ITERATIONS,
-                                               setup_marker=True):
-                    yield ("setup", self.shape[0]) if rec is None else ("iteration", rec)
-                if self.status.startswith("breakdown"):
-                    # growing on from a failed solve only piles rows on the
-                    # fault, and the stop then blamed a fold
-                    why = self.status.split(": ", 1)[-1].removesuffix("; kept the best state")
-                    self._stop(f"the solver broke down ({why})", clean, checked)
-                    yield ("stopped", self.stopped)
-                    return
-            if (k + 1) % INTERSECTION_CHECK_EVERY == 0 or last:
-                yield ("check", self.shape[0])  # a time slice ends here: the check costs too
-                # a fold that the next rounds smooth out is common near the
-                # extrapolated corners early in growth: stop only when it is
-                # still there at the next check (or at the end)
-                fault = self._inner_fault()
-                if fault is None:
-                    clean, suspect, checked = self._snapshot(), False, True
-                elif suspect or last:
-                    self._stop(fault, clean, checked)
-                    yield ("stopped", self.stopped)
-                    return
+        # Closed early (Esc), the generator keeps the web of the last finished
+        # round: a row that no round has optimized yet is a raw propagation
+        # (81.9 degrees of angle error against 0.04), not "the best state".
+        round_start = self._snapshot()
+        pending, inner = False, None
+        try:
+            for k in range(rows):
+                t0 = time.perf_counter()
+                q = PR.propagate_row(self.P, self.kind, method=st.propagation, sweeps=st.sweeps,
+                                     ggg_normal=st.ggg_normal, reverse=before)
+                if not np.all(np.isfinite(q)):
+                    raise InputError(f"propagation of row {self.shape[0]} failed (non-finite vertices)")
+                if before:
+                    self.P = np.concatenate([q[None], self.P], axis=0)
+                    self.appro_ids = self.appro_ids + n
+                    self.aux = None  # interior vertices are renumbered
                 else:
-                    suspect = True
+                    self.P = np.concatenate([self.P, q[None]], axis=0)
+                self.seconds["propagation"] += time.perf_counter() - t0
+                pending = st.iterations > 0
+                yield ("row", self.shape[0])
+                last = k == rows - 1
+                if st.iterations > 0 and ((k + 1) % max(st.optimize_every, 1) == 0 or last):
+                    # Growth rounds do not stop on E_c: a web whose E_c is already
+                    # small may still be far from fair, and fairness is what keeps
+                    # the next rows stable (stopping on E_c gave 5x worse fairness
+                    # and a larger web on curve5). They stop when the total energy
+                    # settles (GROW_RTOL) or at the iteration cap.
+                    rtol = GROW_RTOL if st.tolerance > 0 else 0.0
+                    inner = self.optimize_steps(st.iterations, rule=rule, tolerance=0.0,
+                                                rtol=rtol, min_iterations=GROW_MIN_ITERATIONS,
+                                                setup_marker=True)
+                    for rec in inner:
+                        if rec is not None:
+                            pending = False  # from here the round's own cleanup keeps its best state
+                        yield ("setup", self.shape[0]) if rec is None else ("iteration", rec)
+                    inner = None
+                    round_start = self._snapshot()
+                    if self.status.startswith("breakdown"):
+                        # growing on from a failed solve only piles rows on the
+                        # fault, and the stop then blamed a fold
+                        why = self.status.split(": ", 1)[-1].removesuffix("; kept the best state")
+                        self._stop(f"the solver broke down ({why})", clean, checked)
+                        yield ("stopped", self.stopped)
+                        return
+                if (k + 1) % INTERSECTION_CHECK_EVERY == 0 or last:
+                    yield ("check", self.shape[0])  # a time slice ends here: the check costs too
+                    # a fold that the next rounds smooth out is common near the
+                    # extrapolated corners early in growth: stop only when it is
+                    # still there at the next check (or at the end)
+                    fault = self._inner_fault()
+                    if fault is None:
+                        clean, suspect, checked = self._snapshot(), False, True
+                    elif suspect or last:
+                        self._stop(fault, clean, checked)
+                        yield ("stopped", self.stopped)
+                        return
+                    else:
+                        suspect = True
+        except GeneratorExit:
+            if inner is not None:
+                inner.close()  # its cleanup takes its best state first
+            if pending:
+                self.P, self.aux, self.appro_ids = round_start
+            raise
 
     def _snapshot(self):
         """What :meth:`_stop` restores: copies of the positions, auxiliaries

@@ -203,3 +203,39 @@ def test_setup_markers_split_the_work_into_slices():
     recs = list(s.optimize_steps(2, tolerance=0.0, rtol=0.0, setup_marker=True))
     assert recs[0] is None and all(isinstance(r, dict) for r in recs[1:]) and len(recs) == 3
     assert all(r is not None for r in s.optimize_steps(2, tolerance=0.0))  # off by default
+
+
+@pytest.mark.parametrize("before", [False, True])
+def test_growth_closed_before_a_round_keeps_the_last_optimized_web(before):
+    """Esc right after a row was propagated, before any iteration of its
+    round, kept the raw row (81.9 degrees of angle error against 0.04 on an
+    AGG web): growth closed there keeps the web of the last finished round;
+    closed after a round's first iteration it keeps that round's best."""
+    P = analytic.cylinder_ggg(4, 10, h=0.1, radius=2.0)
+    s, _ = DS.build_session(DS.normalize({"kind": "GGG", "web": P, "rows": 4, "iterations": 3}))
+    P0, ids0 = s.P.copy(), s.appro_ids.copy()
+    g = s.grow_steps(3, before=before)
+    assert next(g) == ("row", 5)
+    g.close()
+    np.testing.assert_array_equal(s.P, P0)
+    np.testing.assert_array_equal(s.appro_ids, ids0)
+    # closed at the round's setup marker: still no iteration on the new row
+    g = s.grow_steps(3, before=before)
+    assert next(g)[0] == "row" and next(g)[0] == "setup"
+    g.close()
+    np.testing.assert_array_equal(s.P, P0)
+    # closed after the round's first iteration: the new row stays, optimized
+    g = s.grow_steps(3, before=before)
+    ev = [next(g) for _ in range(3)]
+    assert [e[0] for e in ev] == ["row", "setup", "iteration"]
+    g.close()
+    assert s.P.shape[0] == 5
+    # and the next round's raw row is dropped again, back to those 5 rows
+    P5 = s.P.copy()
+    g = s.grow_steps(3, before=before)
+    while next(g) != ("row", 7):
+        pass
+    g.close()
+    assert s.P.shape[0] == 6
+    assert EN.evaluate(s.P, "GGG").E_c < 1e-6  # optimized, unlike a raw row
+    assert not np.array_equal(s.P[:5] if not before else s.P[1:], P5)  # the round moved the rows
