@@ -23,9 +23,14 @@ def make_resolve_job(context):
 
     def finish(ctx, job):
         o = job.obj()
-        webstate.store(o, session, reset=True)
+        # a Re-solve stopped with Esc keeps its best state, but only a
+        # finished one is the new Reset point (Esc before the first
+        # iteration moved it to the unsolved web)
+        webstate.store(o, session, reset=not job.cancelled)
         webstate.evaluate_and_show(o, session, job.seconds)
         job.finish_message = "re-solved " + webstate.summary(o)
+        if job.cancelled:
+            job.finish_message += "; the Reset point stays where it was"
         live_guide.set_guide_warning(o, session)
         if guide_note:
             job.finish_message += f"; note: {guide_note}"

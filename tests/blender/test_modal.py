@@ -347,3 +347,23 @@ def test_disabling_the_addon_mid_job_stops_it_and_keeps_the_best_state(one_step_
     check_consistent(web, rows)
     assert bpy.ops.gridshell.propagate(rows=1) == {"FINISHED"}
     check_consistent(web, rows + 1)
+
+
+def test_esc_on_resolve_leaves_the_reset_point(one_step_per_event):
+    """Esc on Re-solve, even before its first iteration, made the web of that
+    moment (two rows propagated since the build) the Reset point."""
+    web = build(curve=make_curve(), kind="GGG")
+    assert bpy.ops.gridshell.propagate(rows=2) == {"FINISHED"}
+    job = ops_module("resolve").make_resolve_job(bpy.context)
+    op = StandIn(job)
+    res = drive(bpy.types.GRIDSHELL_OT_resolve, op, [TIMER, ESC])
+    assert res[-1] == {"FINISHED"}
+    assert "Reset point stays" in op.reports[-1][1]
+    check_consistent(web, 8)
+    assert bpy.ops.gridshell.reset() == {"FINISHED"}
+    check_consistent(web, 6)
+    # a finished Re-solve still moves it
+    assert bpy.ops.gridshell.propagate(rows=1) == {"FINISHED"}
+    assert bpy.ops.gridshell.resolve() == {"FINISHED"}
+    assert bpy.ops.gridshell.reset() == {"FINISHED"}
+    check_consistent(web, 7)
