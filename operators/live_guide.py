@@ -146,10 +146,25 @@ def guide_key(obj, scene):
             tuple(tuple(r) for r in obj.matrix_world))
 
 
+def _alignment_changed(obj, gs) -> bool:
+    pg = obj.gridshell
+    return (abs(gs.guide_angle - pg.guide_angle_used) > 1e-6
+            or abs(gs.guide_rotation - pg.guide_rotation_used) > 1e-6)
+
+
+def record_alignment(obj, scene) -> None:
+    """Note on the web the scene's Guide Angle and Rotation its guide now follows."""
+    gs = scene.gridshell
+    obj.gridshell.guide_angle_used = gs.guide_angle
+    obj.gridshell.guide_rotation_used = gs.guide_rotation
+
+
 def refresh_for_resolve(context, obj, session) -> str:
     """Re-solve: the session takes the guide as its curve now is (with the
-    panel's angle and rotation). Returns a note for the report ("" if none).
-    A deleted guide object keeps the stored guide."""
+    panel's angle and rotation). Returns a note for the report ("" if none):
+    also when the sliders, which the scene's webs share, differ from the
+    alignment this web's guide had (set for another web, they re-align this
+    one). A deleted guide object keeps the stored guide."""
     if session.guide is None:
         return ""
     gs = context.scene.gridshell
@@ -158,6 +173,11 @@ def refresh_for_resolve(context, obj, session) -> str:
                                     gs.guide_angle, gs.guide_rotation)
     except GuideMissing as exc:
         return f"{exc}: re-solved with the stored guide"
+    if _alignment_changed(obj, gs):
+        pg = obj.gridshell
+        return (f"the guide was aligned with Guide Angle {gs.guide_angle:g}° and Guide Rotation "
+                f"{gs.guide_rotation:g}° (before: {pg.guide_angle_used:g}° and "
+                f"{pg.guide_rotation_used:g}°)")
     return ""
 
 
@@ -183,6 +203,7 @@ class LiveState:
         self.more = {}    # web name -> follow-up rounds left (not settled yet)
         self.last_time = -np.inf
         self.busy = False
+        self.web = None   # the web the last check was about
 
     def reset(self):
         self.__init__()
@@ -220,6 +241,17 @@ def live_update(scene, view_layer, depsgraph, now: float | None = None, state: L
     key = guide_key(obj, scene)
     resume = state.more.get(obj.name, 0) > 0
     if key == state.keys.get(obj.name) and not resume:
+        state.web = obj.name
+        return "unchanged", ""
+    switched, state.web = state.web != obj.name, obj.name
+    old_key = state.keys.get(obj.name)
+    if switched and key[0] != "missing" and (old_key is None or old_key[0] == key[0]) \
+            and _alignment_changed(obj, gs):
+        # another web became active (a click) with the scene's sliders set
+        # for the last one: the guide has not changed, so nothing to follow
+        # (it was re-solved with the other web's angle); Re-solve or a
+        # slider change re-aligns it
+        state.keys[obj.name] = key
         return "unchanged", ""
     if key[0] == "missing":
         state.keys[obj.name] = key
@@ -268,6 +300,7 @@ def live_update(scene, view_layer, depsgraph, now: float | None = None, state: L
         state.more[obj.name] = rounds
     webmesh.write_coords(obj.data, session.P)
     webstate.store(obj, session, reset=False)
+    record_alignment(obj, scene)
     webstate.evaluate_and_show(obj, None, time.perf_counter() - t0)
     obj.gridshell.status = "live guide" + ("" if settled else " (settling)")
     set_guide_warning(obj, session)

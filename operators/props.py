@@ -128,6 +128,11 @@ class GridshellWeb(bpy.types.PropertyGroup):
                                   description="The guide curve this web was built with")
     guide_linked: BoolProperty(name="Guide Linked", default=False,
                                description="The guide is known by pointer (webs built before: by name)")
+    # the scene's Guide Angle and Rotation as this web's guide was last aligned
+    # with them (Re-solve, Live Guide): the sliders are the scene's, shared by
+    # its webs, so a Re-solve of another web says when it re-aligns the guide
+    guide_angle_used: FloatProperty(name="Guide Angle Used", default=0.0, options={"HIDDEN"})
+    guide_rotation_used: FloatProperty(name="Guide Rotation Used", default=0.0, options={"HIDDEN"})
     # solver settings used by Propagate / Optimize / Re-solve
     iterations: IntProperty(name="Iterations", default=20, min=0, soft_max=1000,
                             description="Solver iterations per optimization round")

@@ -27,6 +27,8 @@ def make_resolve_job(context):
         # finished one is the new Reset point (Esc before the first
         # iteration moved it to the unsolved web)
         webstate.store(o, session, reset=not job.cancelled)
+        if session.guide is not None:
+            live_guide.record_alignment(o, ctx.scene)
         webstate.evaluate_and_show(o, session, job.seconds)
         job.finish_message = "re-solved " + webstate.summary(o)
         if job.cancelled:

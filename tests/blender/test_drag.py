@@ -697,3 +697,41 @@ def test_disabling_the_addon_mid_drag_restores_the_web():
     assert np.array_equal(co32(web), before)
     assert bpy.ops.gridshell.propagate(rows=1) == {"FINISHED"}
     check_consistent(web, 7)
+
+
+def test_clicking_another_web_does_not_realign_its_guide(no_handler):
+    """Guide Angle and Rotation are the scene's, shared by its webs. With Live
+    Guide on, merely making a second web active re-solved it with the angle
+    set for the first (its stored guide moved by 0.3). A click no longer
+    re-solves; Re-solve does re-align, and says so."""
+    LG = no_handler
+    gs = bpy.context.scene.gridshell
+    a = build(curve=make_curve("A"), guide=make_curve("GA", pts=GUIDE), kind="AGG")
+    b = build(curve=make_curve("B"), guide=make_curve("GB", pts=GUIDE), kind="AGG")
+    vl = bpy.context.view_layer
+    state = LG.LiveState()
+    gs.live_guide = True
+    vl.objects.active = a
+    assert live(LG, state, 100.0)[0] == "unchanged"
+    gs.guide_angle = 10.0
+    assert live(LG, state, 200.0)[0] == "solved"
+    assert a.gridshell.guide_angle_used == pytest.approx(10.0)
+    B0 = co32(b).copy()
+    guide_b = np.array(b["gridshell_state"]["guide_points"].to_list())
+    vl.objects.active = b
+    assert live(LG, state, 300.0)[0] == "unchanged"
+    assert np.array_equal(co32(b), B0)
+    assert np.array_equal(np.array(b["gridshell_state"]["guide_points"].to_list()), guide_b)
+    # a slider change on the active web is followed
+    gs.guide_angle = 12.0
+    assert live(LG, state, 400.0)[0] == "solved"
+    assert b.gridshell.guide_angle_used == pytest.approx(12.0)
+    assert not np.array_equal(co32(b), B0)
+    gs.live_guide = False
+    # Re-solve re-aligns A with the sliders (12, where A follows 10) and notes it
+    vl.objects.active = a
+    note = LG.refresh_for_resolve(bpy.context, a, mod("webstate").load_session(a))
+    assert "Guide Angle 12°" in note and "before: 10°" in note
+    assert bpy.ops.gridshell.resolve() == {"FINISHED"}
+    assert a.gridshell.guide_angle_used == pytest.approx(12.0)
+    assert LG.refresh_for_resolve(bpy.context, a, mod("webstate").load_session(a)) == ""
