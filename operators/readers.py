@@ -174,13 +174,18 @@ def read_curve(obj, depsgraph, role: str = "curve", min_points: int = 3):
     data = obj.data
     if len(data.splines) == 0:
         raise InputError(f"curve '{obj.name}' is empty (no splines): draw a curve first")
-    if not getattr(obj.evaluated_get(depsgraph), "is_evaluated", True):
-        # disabled in viewports or in an excluded collection: the depsgraph
-        # leaves it out, so its modifiers and constraints are not applied and
-        # its placement is the one it had when last evaluated
+    evaluated = getattr(obj.evaluated_get(depsgraph), "is_evaluated", True)
+    co, edges, nfaces = _evaluated_curve_mesh(obj, depsgraph)
+    # disabled in viewports or in an excluded collection: the depsgraph
+    # leaves it out (or, once a property points at it, evaluates it to
+    # nothing), so its modifiers and constraints are not applied and its
+    # placement is the one it had when last evaluated
+    left_out = len(co) == 0 and any(len(sp.points) + len(sp.bezier_points) for sp in data.splines)
+    if not evaluated or left_out:
         notes.append(f"'{obj.name}' is hidden from the viewport or in an excluded collection: "
                      "its modifiers and constraints are not applied (show it to use them)")
-    co, edges, nfaces = _evaluated_curve_mesh(obj, depsgraph)
+    if left_out:  # its splines' own points (it was called "empty (it evaluates to no points)")
+        (co, edges, _), nfaces = _centerline_mesh(obj), 0
     if nfaces:
         co, edges, _ = _centerline_mesh(obj)
         notes.append(f"'{obj.name}': bevel/extrude ignored, centre line used"

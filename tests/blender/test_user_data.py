@@ -523,3 +523,24 @@ def test_slats_from_before_the_pointers_are_adopted_not_duplicated():
         ["Arc Web Slats"]
     assert sorted(o.name for o in coll.objects) == ["Arc Web Slats U", "Arc Web Slats V",
                                                     "Arc Web Slats W"]
+
+
+@pytest.mark.parametrize("how", ["exclude", "hide_viewport"])
+def test_a_curve_never_evaluated_is_read_from_its_points(how):
+    """A curve disabled in viewports, or in an excluded collection, from the
+    start has no evaluated mesh: it was called "empty (it evaluates to no
+    points)". Its points are read, modifiers left out, with the note."""
+    coll = bpy.data.collections.new("Drafts")
+    bpy.context.scene.collection.children.link(coll)
+    cu = make_curve("Draft")
+    bpy.context.scene.collection.objects.unlink(cu)
+    coll.objects.link(cu)
+    bpy.context.view_layer.update()  # evaluated once, then left out
+    if how == "exclude":
+        bpy.context.view_layer.layer_collection.children["Drafts"].exclude = True
+    else:
+        cu.hide_viewport = True
+    web = build(curve=cu, kind="GGG")
+    assert "hidden from the viewport or in an excluded collection" in web.gridshell.warning
+    ref = build(curve=make_curve("Shown"), kind="GGG")
+    assert np.abs(web_array(web) - web_array(ref)).max() < 1e-6
