@@ -29,7 +29,7 @@ import numpy as np
 import bpy
 from bpy.app.handlers import persistent
 
-from ..solver import curves as CV
+from ..solver import design as DS
 from ..solver import guide as GD
 from ..solver import optimize as OPT
 from ..solver.errors import InputError
@@ -109,9 +109,9 @@ def fresh_guide(obj, session, depsgraph, angle: float = 0.0, rotation: float = 0
     G, _ = readers.read_curve(gob, depsgraph, "guide curve")
     Minv = np.linalg.inv(readers.world_matrix(obj))
     G = readers.to_world(G, Minv)
-    G = CV.check_curve(G, name=f"guide curve '{gob.name}'")
-    CV.check_no_inflection(G, name=f"guide curve '{gob.name}'",
-                           reason="a guide curve must be free of inflections (paper §3.2)")
+    # the checks (and resampling of a dense guide) of every guide: a straight
+    # one was told "a web needs a curved first curve", a dense NURBS refused
+    G = DS.check_guide(G, name=f"guide curve '{gob.name}'")
     col = int(session.guide.column)
     V0 = session.P[0]
     if angle or rotation:
@@ -138,8 +138,10 @@ def guide_key(obj, scene):
     name = guide_name(obj)
     gob = guide_object(obj)
     gs = scene.gridshell
-    if gob is None or not readers.is_in_scene(gob, scene):  # deleted (Delete key: unlinked)
-        return ("missing", name)
+    if gob is None:
+        return ("missing", name, "was deleted")
+    if not readers.is_in_scene(gob, scene):  # the Delete key unlinks it; or moved to another scene
+        return ("missing", name, f"is not in the scene '{scene.name}' (deleted, or in another scene)")
     if gob.type != "CURVE":
         return ("not a curve", name)
     return (checks._curve_key(gob), round(gs.guide_angle, 6), round(gs.guide_rotation, 6),
@@ -228,6 +230,15 @@ def live_update(scene, view_layer, depsgraph, now: float | None = None, state: L
     now = t_call if now is None else now
     gs = scene.gridshell
     if not gs.live_guide:
+        if state.more:
+            # switched off while a web was still settling: its follow-up
+            # rounds are dropped (switched on again, they re-solved a web
+            # nobody had edited) and its status no longer says "settling"
+            for name in state.more:
+                o = bpy.data.objects.get(name)
+                if o is not None and webstate.is_web(o) and o.gridshell.status.endswith("(settling)"):
+                    o.gridshell.status = "live guide"
+            state.more.clear()
         return "off", ""
     obj = view_layer.objects.active
     if not webstate.is_web(obj):
@@ -257,8 +268,8 @@ def live_update(scene, view_layer, depsgraph, now: float | None = None, state: L
         state.keys[obj.name] = key
         state.more.pop(obj.name, None)
         msg = (f"Live Guide: the guide curve {repr(key[1]) if key[1] else ''} of web "
-               f"'{obj.name}' was deleted; the web is unchanged (turn Live Guide off, or "
-               "rebuild the web with a guide)")
+               f"'{obj.name}' {key[2]}; the web is unchanged (link it into the scene, turn "
+               "Live Guide off, or rebuild the web with a guide)")
         set_guide_warning(obj, None, msg)
         return "error", msg
     if now - state.last_time < MIN_INTERVAL:

@@ -377,6 +377,24 @@ def _runs_backwards(V0, V1) -> bool:
     return bool(crossed < same)
 
 
+def check_guide(points, name: str = "guide curve"):
+    """A guide curve's points (k, 3), checked as every guide is (Build Web,
+    the command line, Re-solve, Live Guide): a curve, not straight, free of
+    inflections (paper §3.2). Returns them, resampled to GUIDE_MAX_POINTS
+    by arc length when denser: a dense guide (a NURBS at resolution 64, a
+    10 000-point polyline) is its shape, not its sampling, and in Blender's
+    single-precision points the turns of its tiny edges are noise, which the
+    inflection test took for hundreds of inflections."""
+    straight = "the guide steers the web by its binormals, which a straight line has none of"
+    if len(points) > GUIDE_MAX_POINTS:
+        CV.check_curve(points, name=name, turn_back=False, straight_why=straight)
+        points = CV.resample(points, GUIDE_MAX_POINTS)
+    points = CV.check_curve(points, name=name, straight_why=straight)
+    CV.check_no_inflection(points, name=name,
+                           reason="a guide curve must be free of inflections (paper §3.2)")
+    return points
+
+
 def orient_web(P, kind: str, diagonal: str = "auto", header=None, warn=None):
     """A web read from a file in the main orientation (W = (r, c) -> (r+1, c+1)),
     which everything downstream assumes.
@@ -418,17 +436,7 @@ def build_session(d: dict, log=None, warn=None):
     guide_pts = None
     if d["guide"] is not None:
         guide_pts = _load_curve(d["guide"])
-        straight = "the guide steers the web by its binormals, which a straight line has none of"
-        if len(guide_pts) > GUIDE_MAX_POINTS:
-            # a dense guide (a NURBS at resolution 64, a 10 000-point polyline)
-            # is its shape, not its sampling: in Blender's single-precision
-            # points the turns of its tiny edges are noise, which the
-            # inflection test took for hundreds of inflections
-            CV.check_curve(guide_pts, name="guide curve", turn_back=False, straight_why=straight)
-            guide_pts = CV.resample(guide_pts, GUIDE_MAX_POINTS)
-        CV.check_curve(guide_pts, name="guide curve", straight_why=straight)
-        CV.check_no_inflection(guide_pts, name="guide curve",
-                               reason="a guide curve must be free of inflections (paper §3.2)")
+        guide_pts = check_guide(guide_pts)
     if d["curve"] is not None:
         V0 = _read_curve(d["curve"], d["cols"], "V_0")
         # a curve of that many points and no --cols

@@ -735,3 +735,26 @@ def test_clicking_another_web_does_not_realign_its_guide(no_handler):
     assert bpy.ops.gridshell.resolve() == {"FINISHED"}
     assert a.gridshell.guide_angle_used == pytest.approx(12.0)
     assert LG.refresh_for_resolve(bpy.context, a, mod("webstate").load_session(a)) == ""
+
+
+def test_live_guide_switched_off_while_settling_forgets_the_follow_ups(guided, no_handler):
+    """Switched off while the web was still settling, the web's status said
+    "settling" for good, and switched on again Live Guide re-solved a web
+    nobody had edited."""
+    LG = no_handler
+    web, g = guided
+    state = LG.LiveState()
+    gs = bpy.context.scene.gridshell
+    gs.live_guide = True
+    assert live(LG, state, 100.0)[0] == "unchanged"
+    g.data.splines[0].points[3].co = (0.86, -0.76, 0.4, 1.0)
+    assert live(LG, state, 100.0)[0] == "solved"
+    assert state.more and web.gridshell.status == "live guide (settling)"
+    gs.live_guide = False
+    assert live(LG, state, 200.0) == ("off", "")
+    assert not state.more and web.gridshell.status == "live guide"
+    P = co32(web).copy()
+    gs.live_guide = True
+    assert live(LG, state, 300.0)[0] == "unchanged"
+    assert np.array_equal(co32(web), P)
+    gs.live_guide = False

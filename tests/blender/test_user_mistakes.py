@@ -90,6 +90,46 @@ def test_live_guide_notices_a_guide_deleted_with_the_delete_key():
     assert LG.guide_key(web, bpy.context.scene)[0] == "missing"
 
 
+def test_live_guide_says_a_guide_moved_to_another_scene_is_there():
+    """It said "was deleted" (Re-solve said, rightly, not in the scene)."""
+    web = build(curve=make_curve(), guide=make_curve("G", pts=GUIDE), kind="AGG")
+    LG = mod("live_guide")
+    ctx = bpy.context
+    state = LG.LiveState()
+    ctx.scene.gridshell.live_guide = True
+    try:
+        assert LG.live_update(ctx.scene, ctx.view_layer, ctx.evaluated_depsgraph_get(),
+                              now=10.0, state=state)[0] == "unchanged"
+        other = bpy.data.scenes.new("Elsewhere")
+        g = bpy.data.objects["G"]
+        other.collection.objects.link(g)
+        ctx.scene.collection.objects.unlink(g)
+        status, msg = LG.live_update(ctx.scene, ctx.view_layer, ctx.evaluated_depsgraph_get(),
+                                     now=20.0, state=state)
+        assert status == "error"
+        assert "is not in the scene 'Scene'" in msg and "was deleted" not in msg
+        bpy.data.objects.remove(g)
+        status, msg = LG.live_update(ctx.scene, ctx.view_layer, ctx.evaluated_depsgraph_get(),
+                                     now=30.0, state=state)
+        assert status == "error" and "was deleted" in msg
+        bpy.data.scenes.remove(other)
+    finally:
+        ctx.scene.gridshell.live_guide = False
+
+
+def test_a_straight_guide_is_told_what_a_guide_needs():
+    """Re-solve and Live Guide told a straight guide "a web needs a curved
+    first curve"."""
+    web = build(curve=make_curve(), guide=make_curve("G", pts=GUIDE), kind="AGG")
+    g = bpy.data.objects["G"]
+    for i, p in enumerate(g.data.splines[0].points):
+        p.co = (0.3 * i, -0.3 * i, 0.0, 1.0)
+    bpy.context.view_layer.update()
+    LG = mod("live_guide")
+    with pytest.raises(Exception, match="straight.*binormals"):
+        LG.fresh_guide(web, mod("webstate").load_session(web), bpy.context.evaluated_depsgraph_get())
+
+
 def test_resolve_after_the_guide_was_deleted_keeps_the_stored_guide():
     web = build(curve=make_curve(), guide=make_curve("G", pts=GUIDE), kind="AGG")
     g = bpy.data.objects["G"]
