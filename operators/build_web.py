@@ -120,6 +120,7 @@ def make_build_job(context, faces=None):
     def steps():
         yield from session.grow_steps(grow)
         if d["iterations"] > 0:
+            yield ("phase", "polishing")
             for rec in DS.polish(session, setup_marker=True):
                 yield ("setup", 0) if rec is None else ("iteration", rec)
         if info.get("reversed"):

@@ -161,6 +161,9 @@ class Job:
         self.units = 0
         self.steps_taken = 0
         self.last = None
+        #: what the job does once its counted units are done ("polishing"), or None
+        self.phase = None
+        self.phase_iterations = 0
         self.t0 = time.perf_counter()
         self.finish_message = label
         #: report level of finish_message: a finish callback sets "WARNING"
@@ -177,8 +180,13 @@ class Job:
             what, val = item
         else:
             what, val = "iteration", item
+        if what == "phase":  # ("phase", "polishing"): work after the counted units
+            self.phase = val
+            return
         if what == "iteration":
             self.last = val
+            if self.phase:
+                self.phase_iterations += 1
         if what == self.unit:
             self.units += 1
 
@@ -221,6 +229,9 @@ class Job:
     def status_text(self) -> str:
         m, n = self.session.shape
         e = f", E_c {self.last['E_c']:.3g}" if self.last and "E_c" in self.last else ""
+        if self.phase:  # the bar stood at 100 % with "8/8 rows" for 40 % of a build
+            return (f"Gridshell: {self.label}: {self.phase}, iteration {self.phase_iterations}, "
+                    f"{m} × {n}{e} (Esc: stop and keep)")
         return (f"Gridshell: {self.label} {self.units}/{self.total} {self.unit}s, "
                 f"{m} × {n}{e} (Esc: stop and keep)")
 

@@ -367,3 +367,19 @@ def test_esc_on_resolve_leaves_the_reset_point(one_step_per_event):
     assert bpy.ops.gridshell.resolve() == {"FINISHED"}
     assert bpy.ops.gridshell.reset() == {"FINISHED"}
     check_consistent(web, 7)
+
+
+def test_build_web_says_when_it_polishes():
+    """After the last row the bar stood at 100 % with "Build Web 8/8 rows" for
+    about 40 % of a build, while the final polish ran."""
+    gs = bpy.context.scene.gridshell
+    gs.curve, gs.cols, gs.rows = make_curve(), 14, 8
+    job = ops_module("build_web").make_build_job(bpy.context)
+    texts = []
+    while not job.advance(max_steps=1):
+        texts.append(job.status_text())
+    rows = [t for t in texts if "rows," in t]
+    polish = [t for t in texts if "polishing" in t]
+    assert rows and polish and texts.index(polish[0]) > texts.index(rows[-1])
+    assert "Build Web: polishing, iteration" in polish[-1]
+    job.cancel()
