@@ -182,6 +182,8 @@ def summary_line(fab) -> str:
                      f"{len(ch.get('self_intersections', []))} self-intersecting face pairs")
     if ch.get("slat_collisions"):
         parts.append(f"{len(ch['slat_collisions'])} pairs of slats collide away from their nodes")
+    if fab.shift:
+        parts.append(f"shift {fab.shift} in nodes.csv only: the cut sheets keep the unshifted node marks")
     if ch.get("loose_slats"):
         parts.append(f"loose (crossing fewer than 2 others): {' '.join(ch['loose_slats'])}")
     return "; ".join(parts)

@@ -160,6 +160,10 @@ def cmd_fabricate(args) -> int:
     outdir.write(args.out, cutfiles.all_files(fab, P))  # everything built before anything is written
     for line in fab.check_warnings():  # the files are written, but say they are not buildable
         _stderr(line)
+    if fab.shift:
+        # a workshop cutting from the sheets would drill the unshifted holes
+        _stderr(f"note: --shift {fab.shift} is in nodes.csv only (shifted_stations): slats.svg and "
+                "slats.dxf show the unshifted slats and node marks")
     if args.json:
         rep = fab.report()
         print(json.dumps(_jsonable({**{k: rep[k] for k in ("counts", "total_length", "worst_deviation",

@@ -548,3 +548,15 @@ def test_slats_crossing_fewer_than_two_others_are_named():
     (w,) = fab.check_warnings()
     assert f"{len(loose)} slats cross fewer than 2 others" in w and loose[0] in w
     assert fab.report()["checks"]["loose_slats"] == loose
+
+
+def test_cli_says_the_shift_is_in_the_node_schedule_only(tmp_path):
+    """With --shift the cut sheets keep the unshifted node marks (README);
+    nothing said so where a workshop would see it."""
+    web = tmp_path / "web.obj"
+    objio.write_web_obj(web, an.catenoid_aag(14, 12), "AAG")
+    r = run(web, "--every", 2, "--width", 0.01, "--shift", "W", "--out", tmp_path / "a")
+    assert r.returncode == 0, r.stderr
+    assert "--shift W is in nodes.csv only" in r.stderr and "unshifted" in r.stderr
+    r = run(web, "--every", 2, "--width", 0.01, "--out", tmp_path / "b")
+    assert r.returncode == 0 and "shift" not in r.stderr
