@@ -16,7 +16,8 @@ station (the ruling there) and its id as a label at the start.
   ``<text>``; the root's width/height are in mm and the viewBox in mm (y down).
 * slats.dxf: AutoCAD R12 (AC1009) ASCII, y up: per slat a closed POLYLINE
   (layer OUTLINE), a LINE per node mark (layer NODES), a TEXT label (layer
-  LABELS). Units: millimetres ($INSUNITS 4).
+  LABELS), the three layers defined in its TABLES section. Units:
+  millimetres ($INSUNITS 4, which R12 readers may ignore).
 """
 from __future__ import annotations
 
@@ -140,6 +141,10 @@ def slats_svg(fab):
     return "\n".join(out) + "\n"
 
 
+#: slats.dxf's layers and their AutoCAD colour numbers (white, red, green).
+DXF_LAYERS = (("OUTLINE", 7), ("NODES", 1), ("LABELS", 3))
+
+
 def slats_dxf(fab):
     """slats.dxf: the same cut sheet as AutoCAD R12 ASCII, in mm (see the
     module docstring)."""
@@ -147,7 +152,16 @@ def slats_dxf(fab):
     mm = fab.unit_scale * 1000.0
     h = max(2.5, min(10.0, 0.4 * max(5.0, fab.width * mm)))
     L = ["0", "SECTION", "2", "HEADER", "9", "$ACADVER", "1", "AC1009", "9", "$INSUNITS", "70", "4",
-         "0", "ENDSEC", "0", "SECTION", "2", "ENTITIES"]
+         "0", "ENDSEC"]
+    # the layers the entities use, defined (with the line type they name):
+    # readers that take only defined layers put everything on layer 0
+    L += ["0", "SECTION", "2", "TABLES",
+          "0", "TABLE", "2", "LTYPE", "70", "1",
+          "0", "LTYPE", "2", "CONTINUOUS", "70", "0", "3", "Solid line", "72", "65", "73", "0", "40", "0.0",
+          "0", "ENDTAB", "0", "TABLE", "2", "LAYER", "70", str(len(DXF_LAYERS))]
+    for name, colour in DXF_LAYERS:
+        L += ["0", "LAYER", "2", name, "70", "0", "62", str(colour), "6", "CONTINUOUS"]
+    L += ["0", "ENDTAB", "0", "ENDSEC", "0", "SECTION", "2", "ENTITIES"]
 
     def f(x):
         return f"{float(x):.6f}"

@@ -560,3 +560,18 @@ def test_cli_says_the_shift_is_in_the_node_schedule_only(tmp_path):
     assert "--shift W is in nodes.csv only" in r.stderr and "unshifted" in r.stderr
     r = run(web, "--every", 2, "--width", 0.01, "--out", tmp_path / "b")
     assert r.returncode == 0 and "shift" not in r.stderr
+
+
+def test_the_dxf_defines_the_layers_it_uses(tmp_path):
+    """OUTLINE, NODES and LABELS were used without a LAYER table, so readers
+    that keep only defined layers listed 0 and Defpoints alone."""
+    fab = F.fabricate(an.catenoid_aag(14, 12), "AAG", every=2, width=0.01)
+    tok = cutfiles.slats_dxf(fab).splitlines()
+    pairs = [(int(tok[i]), tok[i + 1]) for i in range(0, len(tok) - 1, 2)]
+    start = pairs.index((2, "TABLES"))
+    end = pairs.index((0, "ENDSEC"), start)
+    tables = pairs[start:end]
+    defined = {nxt[1] for cur, nxt in zip(tables, tables[1:]) if cur == (0, "LAYER")}
+    used = {v for c, v in pairs[end:] if c == 8}
+    assert used == {"OUTLINE", "NODES", "LABELS"} and used <= defined
+    assert (2, "CONTINUOUS") in tables  # the line type the layers name
