@@ -242,7 +242,7 @@ def live_update(scene, view_layer, depsgraph, now: float | None = None, state: L
         return "off", ""
     obj = view_layer.objects.active
     if not webstate.is_web(obj):
-        obj = web_guided_by(obj, scene)
+        obj = web_guided_by(obj, scene, state)
         if obj is None:
             return "no_web", ""
     if not has_guide(obj):
@@ -328,14 +328,32 @@ def _tick():
     return None
 
 
-def web_guided_by(curve, scene):
-    """The web in ``scene`` whose guide curve is ``curve``, or None."""
+def webs_guided_by(curve, scene) -> list:
+    """The webs in ``scene`` whose guide curve is ``curve``."""
     if curve is None or curve.type != "CURVE":
-        return None
-    for o in scene.objects:
-        if webstate.is_web(o) and has_guide(o) and guide_object(o) == curve:
-            return o
-    return None
+        return []
+    return [o for o in scene.objects if webstate.is_web(o) and has_guide(o) and guide_object(o) == curve]
+
+
+def web_guided_by(curve, scene, state: LiveState | None = None):
+    """The web in ``scene`` whose guide curve is ``curve``, or None. With
+    ``state``, of several webs sharing the guide the first one that has not
+    followed its last edit yet (only the first was re-solved; the others
+    waited until they were clicked)."""
+    webs = webs_guided_by(curve, scene)
+    if state is not None:
+        for o in webs:
+            if state.more.get(o.name, 0) > 0 or guide_key(o, scene) != state.keys.get(o.name):
+                return o
+    return webs[0] if webs else None
+
+
+def _others_waiting(scene, view_layer, state) -> bool:
+    """The active object is a guide shared by webs still to follow its edit."""
+    active = view_layer.objects.active
+    if webstate.is_web(active):
+        return False
+    return any(guide_key(o, scene) != state.keys.get(o.name) for o in webs_guided_by(active, scene))
 
 
 def _run(scene, view_layer, depsgraph):
@@ -351,6 +369,8 @@ def _run(scene, view_layer, depsgraph):
     if msg:
         print(f"Gridshell: {msg}")
     more = any(v > 0 for v in STATE.more.values())
+    if status == "solved" and not more:
+        more = _others_waiting(scene, view_layer, STATE)
     if (status == "throttled" or (status == "solved" and more)) \
             and not bpy.app.timers.is_registered(_tick):
         bpy.app.timers.register(_tick, first_interval=MIN_INTERVAL)

@@ -758,3 +758,33 @@ def test_live_guide_switched_off_while_settling_forgets_the_follow_ups(guided, n
     assert live(LG, state, 300.0)[0] == "unchanged"
     assert np.array_equal(co32(web), P)
     gs.live_guide = False
+
+
+def test_live_guide_follows_a_shared_guide_on_every_web(no_handler):
+    """Two webs steered by one guide curve: an edit of it re-solved only the
+    first; the second waited until it was clicked."""
+    LG = no_handler
+    g = make_curve("G", pts=GUIDE)
+    a = build(curve=make_curve(), guide=g, kind="AGG")
+    b = build(curve=make_curve("Arc2"), guide=g, kind="AGG")
+    gs = bpy.context.scene.gridshell
+    state = LG.LiveState()
+    gs.live_guide = True
+    vl = bpy.context.view_layer
+    vl.objects.active = g
+    A0, B0 = co32(a).copy(), co32(b).copy()
+    assert np.array_equal(A0, B0)
+    g.data.splines[0].points[3].co = (0.86, -0.76, 0.4, 1.0)
+    t, solved = 100.0, []
+    for _ in range(4 * LG.MAX_ROUNDS):
+        status, msg = live(LG, state, t)
+        if status == "solved":
+            solved.append(msg.split("'")[1])
+        elif status == "unchanged":
+            break
+        t = max(t, state.last_time) + LG.MIN_INTERVAL
+    assert {a.name, b.name} <= set(solved)
+    assert not np.array_equal(co32(a), A0) and not np.array_equal(co32(b), B0)
+    assert np.abs(co32(a) - co32(b)).max() < 1e-5  # the same web for the same guide
+    assert LG._others_waiting(bpy.context.scene, vl, state) is False
+    gs.live_guide = False
