@@ -167,10 +167,12 @@ def abort(op, context):
     tool: DL.DragTool = op._tool
     if tool.drag is not None and not tool.drag.done:
         tool.drag.cancel()
+    gone = _web(op) is None
     restored = _restore(op, context)
     _end(op, context)
     return "INFO", (f"Drag Web Vertex on '{op._obj_name}' cancelled: "
-                    + ("the web is as it was" if restored else "its mesh was edited during the drag: Reset"))
+                    + ("the web was deleted" if gone else "the web is as it was" if restored
+                       else "its mesh was edited during the drag: Reset"))
 
 
 def _web(op):

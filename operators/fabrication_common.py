@@ -185,7 +185,7 @@ def summary_line(fab) -> str:
     if fab.shift:
         parts.append(f"shift {fab.shift} in nodes.csv only: the cut sheets keep the unshifted node marks")
     if ch.get("loose_slats"):
-        parts.append(f"loose (crossing fewer than 2 others): {' '.join(ch['loose_slats'])}")
+        parts.append(f"loose (fewer than 2 nodes): {' '.join(ch['loose_slats'])}")
     return "; ".join(parts)
 
 

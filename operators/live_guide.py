@@ -161,26 +161,27 @@ def record_alignment(obj, scene) -> None:
     obj.gridshell.guide_rotation_used = gs.guide_rotation
 
 
-def refresh_for_resolve(context, obj, session) -> str:
+def refresh_for_resolve(context, obj, session):
     """Re-solve: the session takes the guide as its curve now is (with the
-    panel's angle and rotation). Returns a note for the report ("" if none):
-    also when the sliders, which the scene's webs share, differ from the
-    alignment this web's guide had (set for another web, they re-align this
-    one). A deleted guide object keeps the stored guide."""
+    panel's angle and rotation). Returns (note for the report, "" if none;
+    whether the guide was re-read and aligned). The note also says when the
+    sliders, which the scene's webs share, differ from the alignment this
+    web's guide had (set for another web, they re-align this one). A
+    deleted guide object keeps the stored guide (not re-aligned)."""
     if session.guide is None:
-        return ""
+        return "", False
     gs = context.scene.gridshell
     try:
         session.guide = fresh_guide(obj, session, context.evaluated_depsgraph_get(),
                                     gs.guide_angle, gs.guide_rotation)
     except GuideMissing as exc:
-        return f"{exc}: re-solved with the stored guide"
+        return f"{exc}: re-solved with the stored guide", False
     if _alignment_changed(obj, gs):
         pg = obj.gridshell
         return (f"the guide was aligned with Guide Angle {gs.guide_angle:g}° and Guide Rotation "
                 f"{gs.guide_rotation:g}° (before: {pg.guide_angle_used:g}° and "
-                f"{pg.guide_rotation_used:g}°)")
-    return ""
+                f"{pg.guide_rotation_used:g}°)"), True
+    return "", True
 
 
 def set_guide_warning(obj, session, extra: str = "") -> None:
@@ -214,6 +215,17 @@ class LiveState:
 STATE = LiveState()
 
 
+def forget_follow_ups(state: LiveState = STATE) -> None:
+    """Live Guide switched off while a web was still settling: its follow-up
+    rounds are dropped (switched on again, they re-solved a web nobody had
+    edited) and its status no longer says "settling"."""
+    for name in state.more:
+        o = bpy.data.objects.get(name)
+        if o is not None and webstate.is_web(o) and o.gridshell.status.endswith("(settling)"):
+            o.gridshell.status = "live guide"
+    state.more.clear()
+
+
 def live_update(scene, view_layer, depsgraph, now: float | None = None, state: LiveState = STATE):
     """One Live Guide check for the active web, or for the web whose guide
     curve is the active object (the guide edited in its Edit Mode, where it
@@ -230,15 +242,7 @@ def live_update(scene, view_layer, depsgraph, now: float | None = None, state: L
     now = t_call if now is None else now
     gs = scene.gridshell
     if not gs.live_guide:
-        if state.more:
-            # switched off while a web was still settling: its follow-up
-            # rounds are dropped (switched on again, they re-solved a web
-            # nobody had edited) and its status no longer says "settling"
-            for name in state.more:
-                o = bpy.data.objects.get(name)
-                if o is not None and webstate.is_web(o) and o.gridshell.status.endswith("(settling)"):
-                    o.gridshell.status = "live guide"
-            state.more.clear()
+        forget_follow_ups(state)
         return "off", ""
     obj = view_layer.objects.active
     if not webstate.is_web(obj):
@@ -379,7 +383,11 @@ def _run(scene, view_layer, depsgraph):
 @persistent
 def on_depsgraph_update(scene, depsgraph):
     gs = getattr(scene, "gridshell", None)
-    if gs is None or not gs.live_guide:
+    if gs is None:
+        return
+    if not gs.live_guide:
+        if STATE.more:  # switched off while settling (no tick may be pending to see it)
+            forget_follow_ups(STATE)
         return
     _run(scene, bpy.context.view_layer, depsgraph)
 

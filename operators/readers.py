@@ -157,6 +157,15 @@ def _walk_piece(co, S, deg, piece):
     return co[np.array(walk(start))]
 
 
+def _hidden(obj) -> bool:
+    """Disabled in viewports or not visible in the view layer (an excluded
+    collection): not a modifier that deleted its geometry."""
+    try:
+        return bool(obj.hide_viewport or not obj.visible_get())
+    except (RuntimeError, ReferenceError):
+        return True
+
+
 def read_curve(obj, depsgraph, role: str = "curve", min_points: int = 3):
     """World-space polyline (k, 3) of the first spline of curve object ``obj``
     as Blender evaluates it (POLY, NURBS, Bézier; modifiers, resolution and
@@ -180,7 +189,8 @@ def read_curve(obj, depsgraph, role: str = "curve", min_points: int = 3):
     # leaves it out (or, once a property points at it, evaluates it to
     # nothing), so its modifiers and constraints are not applied and its
     # placement is the one it had when last evaluated
-    left_out = len(co) == 0 and any(len(sp.points) + len(sp.bezier_points) for sp in data.splines)
+    left_out = (len(co) == 0 and (not evaluated or _hidden(obj))
+                and any(len(sp.points) + len(sp.bezier_points) for sp in data.splines))
     if not evaluated or left_out:
         notes.append(f"'{obj.name}' is hidden from the viewport or in an excluded collection: "
                      "its modifiers and constraints are not applied (show it to use them)")

@@ -12,7 +12,7 @@ def make_resolve_job(context):
     obj = active_web(context)
     session = webstate.load_session(obj)
     # the guide as its curve now is, with the panel's angle and rotation (issue 4)
-    guide_note = live_guide.refresh_for_resolve(context, obj, session)
+    guide_note, realigned = live_guide.refresh_for_resolve(context, obj, session)
 
     def steps():
         # tolerance 0: optimize the total energy with the (possibly changed)
@@ -27,7 +27,7 @@ def make_resolve_job(context):
         # finished one is the new Reset point (Esc before the first
         # iteration moved it to the unsolved web)
         webstate.store(o, session, reset=not job.cancelled)
-        if session.guide is not None:
+        if realigned:  # not with a deleted guide: the stored one is kept as it was
             live_guide.record_alignment(o, ctx.scene)
         webstate.evaluate_and_show(o, session, job.seconds)
         job.finish_message = "re-solved " + webstate.summary(o)

@@ -395,6 +395,12 @@ def check_guide(points, name: str = "guide curve"):
     return points
 
 
+#: --diagonal auto takes the mirrored diagonal only when its E_c is below this
+#: fraction of the main one's, and the main one's above MIRROR_FLOOR.
+MIRROR_MARGIN = 0.5
+MIRROR_FLOOR = 1e-12
+
+
 def orient_web(P, kind: str, diagonal: str = "auto", header=None, warn=None):
     """A web read from a file in the main orientation (W = (r, c) -> (r+1, c+1)),
     which everything downstream assumes.
@@ -402,20 +408,28 @@ def orient_web(P, kind: str, diagonal: str = "auto", header=None, warn=None):
     diagonal: "main", "mirrored" (W = (r, c) -> (r+1, c-1): each row is
     reversed, :func:`solver.web.mirror`) or "auto": the diagonal with the
     lower E_c for webs of 3+ rows, main for a 2-row strip (no interior
-    vertex to tell them apart; said in a note unless our header, which is
-    always main, is there). header: the file's header dict. Returns
+    vertex to tell them apart; said in a note) or with our header (always
+    main); mirrored only when its E_c is clearly lower (MIRROR_MARGIN, a
+    flat or developable web satisfies both). header: the file's header dict. Returns
     (P, "main" | "mirrored"); a mirrored web comes back with its columns
     renumbered c -> cols - 1 - c, and ``warn`` is told so."""
     header = header or {}
     diag = diagonal
     if diag == "auto":
         diag = "main"
-        if P.shape[0] == 2 and warn and header.get("rows") is None:
+        ours = header.get("rows") is not None  # our header: always the main diagonal
+        if P.shape[0] == 2 and warn and not ours:
             warn("note: --diagonal auto takes the main diagonal (r, c) -> (r+1, c+1) for a "
                  "2-row strip; --diagonal mirrored gives the other orientation")
-        if P.shape[0] >= 3:
+        if P.shape[0] >= 3 and not ours:
             from .energy import evaluate
-            diag = evaluate(P, kind, "auto").diagonal
+            ev = evaluate(P, kind, "auto")
+            # only a clear winner: on a flat or a developable web both hold
+            # (E_c 7.02e-30 against 7e-30), and rounding flipped its columns
+            if (ev.diagonal == "mirrored" and ev.E_c_other_diagonal is not None
+                    and ev.E_c < MIRROR_MARGIN * ev.E_c_other_diagonal
+                    and ev.E_c_other_diagonal > MIRROR_FLOOR):
+                diag = "mirrored"
             if diag == "mirrored" and warn:
                 warn("note: W runs on the mirrored diagonal (r, c) -> (r+1, c-1) in this web: "
                      "its rows are reversed, so column c of the file is column "

@@ -390,9 +390,9 @@ class Fabrication:
             ids = c["loose_slats"]
             shown = ", ".join(ids[:4]) + (" ..." if len(ids) > 4 else "")
             one = len(ids) == 1
-            out.append(f"warning: {len(ids)} {'slat crosses' if one else 'slats cross'} fewer than 2 "
-                       f"others ({shown}): nothing holds {'it' if one else 'them'} to the grid; leave "
-                       f"{'it' if one else 'them'} out or change --every or --trim")
+            out.append(f"warning: {len(ids)} {'slat has' if one else 'slats have'} fewer than 2 "
+                       f"nodes ({shown}): nothing holds {'it' if one else 'them'} to the grid at two "
+                       f"points; leave {'it' if one else 'them'} out or change --every or --trim")
         if self.slats:
             # a wrong unit scale makes cut sheets of dust or of kilometres
             lo = min(s.length for s in self.slats) * self.unit_scale
@@ -600,8 +600,8 @@ def fabricate(P, kind, every=1, trim=None, width=None, thickness=None, material=
         checks["slat_collisions"] = [[c.a, c.b] for c in meshcheck.slat_collisions(ex, tol=0.0)]
     else:
         checks = {"flipped_faces": [], "self_intersections": [], "slat_collisions": []}
-    # a slat crossing fewer than two others has nothing to hold it to the
-    # grid (the stubs every k leaves at the corners, a trim's short ends)
+    # a slat with fewer than two nodes has nothing to hold it to the grid at
+    # two points (the stubs every k leaves at the corners, a trim's short ends)
     checks["loose_slats"] = [s.id for s in flat if len(s.node_pos) < 2]
     return Fabrication(kind, m, n, k, trim, float(width), float(thickness), mat, float(unit_scale),
                        shift, float(spacing), flat, nodes, checks)

@@ -300,6 +300,7 @@ class WebSession:
                         # growing on from a failed solve only piles rows on the
                         # fault, and the stop then blamed a fold
                         why = self.status.split(": ", 1)[-1].removesuffix("; kept the best state")
+                        pending = False  # _stop's web is the one to keep, closed here or not
                         self._stop(f"the solver broke down ({why})", clean, checked)
                         yield ("stopped", self.stopped)
                         return
@@ -312,6 +313,7 @@ class WebSession:
                     if fault is None:
                         clean, suspect, checked = self._snapshot(), False, True
                     elif suspect or last:
+                        pending = False  # _stop's web is the one to keep, closed here or not
                         self._stop(fault, clean, checked)
                         yield ("stopped", self.stopped)
                         return

@@ -730,11 +730,17 @@ def test_clicking_another_web_does_not_realign_its_guide(no_handler):
     gs.live_guide = False
     # Re-solve re-aligns A with the sliders (12, where A follows 10) and notes it
     vl.objects.active = a
-    note = LG.refresh_for_resolve(bpy.context, a, mod("webstate").load_session(a))
+    note, realigned = LG.refresh_for_resolve(bpy.context, a, mod("webstate").load_session(a))
+    assert realigned
     assert "Guide Angle 12°" in note and "before: 10°" in note
     assert bpy.ops.gridshell.resolve() == {"FINISHED"}
     assert a.gridshell.guide_angle_used == pytest.approx(12.0)
-    assert LG.refresh_for_resolve(bpy.context, a, mod("webstate").load_session(a)) == ""
+    assert LG.refresh_for_resolve(bpy.context, a, mod("webstate").load_session(a)) == ("", True)
+    # with its guide deleted, Re-solve keeps the stored guide: not re-aligned, nor recorded so
+    bpy.data.objects.remove(bpy.data.objects["GA"])
+    gs.guide_angle = 20.0
+    assert bpy.ops.gridshell.resolve() == {"FINISHED"}
+    assert a.gridshell.guide_angle_used == pytest.approx(12.0)
 
 
 def test_live_guide_switched_off_while_settling_forgets_the_follow_ups(guided, no_handler):

@@ -147,9 +147,10 @@ def test_import_a_web_on_the_mirrored_diagonal(tmp_path):
     P = S.design.run({"kind": "AAG", "curve": np.array(ARC), "cols": 12, "rows": 5})[0].P
     src = tmp_path / "mirrored.obj"
     S.objio.write_web_obj(str(src), S.web.mirror(P), "AAG")
+    src.write_text(src.read_text().split("\n", 1)[1])  # header-less, as the paper's files are
     notes = []
     mod = sys.modules[MODULE + ".operators.import_web"]
-    web = mod.import_web(bpy.context, str(src), notes=notes)
+    web = mod.import_web(bpy.context, str(src), cols=12, kind="AAG", notes=notes)
     mod.webstate.evaluate_and_show(web, None, 0.0)  # as the operator does
     check_consistent(web, 5, 12)
     assert np.array_equal(stored_P(web), P)

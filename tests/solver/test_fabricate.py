@@ -510,10 +510,13 @@ def test_cli_fabricates_a_web_on_the_mirrored_diagonal(tmp_path):
     # an exact AAG web on a catenoid (on a cylinder both diagonals would be
     # geodesic and the wrong one would not show)
     P = an.catenoid_aag(14, 12)
-    straight, mirrored = tmp_path / "main.obj", tmp_path / "mirrored.obj"
-    objio.write_web_obj(straight, P, "AAG")
-    objio.write_web_obj(mirrored, W.mirror(P), "AAG")
-    args = ("--every", 2, "--width", 0.01, "--json")
+    straight, mirrored, ours = tmp_path / "main.obj", tmp_path / "mirrored.obj", tmp_path / "ours.obj"
+    # header-less, as the paper's files are (our own header always means main)
+    for path, Q in ((straight, P), (mirrored, W.mirror(P))):
+        objio.write_web_obj(path, Q, "AAG")
+        path.write_text(path.read_text().split("\n", 1)[1])
+    objio.write_web_obj(ours, W.mirror(P), "AAG")
+    args = ("--kind", "AAG", "--cols", 12, "--every", 2, "--width", 0.01, "--json")
     a = run(straight, *args, "--out", tmp_path / "a")
     b = run(mirrored, *args, "--out", tmp_path / "b")
     c = run(mirrored, *args, "--diagonal", "main", "--out", tmp_path / "c")
@@ -531,11 +534,23 @@ def test_cli_fabricates_a_web_on_the_mirrored_diagonal(tmp_path):
     assert rep["diagonal"] == "mirrored"
     # kept in the file's order, the W slats run on the wrong diagonal
     assert jc["worst_deviation"]["deviation"] > 100 * max(ja["worst_deviation"]["deviation"], 1e-6)
+    # a file with our header is taken as it says (the main diagonal), whatever its E_c
+    d = run(ours, "--every", 2, "--width", 0.01, "--json", "--out", tmp_path / "d")
+    assert d.returncode == 0 and json.loads(d.stdout)["diagonal"] == "main" and "mirrored" not in d.stderr
 
 
-def test_slats_crossing_fewer_than_two_others_are_named():
-    """The stubs that every k leaves at the corners cross one other slat or
-    none: nothing holds them to the grid, and they were written as ordinary
+def test_auto_diagonal_needs_a_clear_winner(tmp_path):
+    """A flat web satisfies both diagonals (E_c 7.02e-30 against 7e-30): auto
+    took the mirrored one by rounding and renumbered the columns."""
+    from solver import design as DS
+    P = an.plane_web(8, 11)
+    Q, diag = DS.orient_web(P, "GGG", "auto")
+    assert diag == "main" and np.array_equal(Q, P)
+
+
+def test_slats_with_fewer_than_two_nodes_are_named():
+    """The stubs that every k leaves at the corners have one node or none:
+    nothing holds them to the grid, and they were written as ordinary
     pieces (stress 0, pass). checks' loose_slats names them, with a warning."""
     P = an.catenoid_aag(20, 23)
     full = F.fabricate(P, "AAG", every=1, width=0.005)
@@ -546,7 +561,7 @@ def test_slats_crossing_fewer_than_two_others_are_named():
     assert all(s.family == "W" for s in fab.slats if s.id in loose)  # the corners' short diagonals
     assert all(len(s.node_pos) >= 2 for s in fab.slats if s.id not in loose)
     (w,) = fab.check_warnings()
-    assert f"{len(loose)} slats cross fewer than 2 others" in w and loose[0] in w
+    assert f"{len(loose)} slats have fewer than 2 nodes" in w and loose[0] in w
     assert fab.report()["checks"]["loose_slats"] == loose
 
 

@@ -239,3 +239,25 @@ def test_growth_closed_before_a_round_keeps_the_last_optimized_web(before):
     assert s.P.shape[0] == 6
     assert EN.evaluate(s.P, "GGG").E_c < 1e-6  # optimized, unlike a raw row
     assert not np.array_equal(s.P[:5] if not before else s.P[1:], P5)  # the round moved the rows
+
+
+def test_growth_closed_at_its_stop_keeps_the_stopped_web():
+    """With optimize_every > 1 the fault check can run on rows no round has
+    optimized yet: closed at the "stopped" yield (Esc in that time slice),
+    the generator put back the last round's web, fold included, over the
+    web _stop kept."""
+    P = analytic.cylinder_ggg(3, 10, h=0.1, radius=0.5)
+    s, _ = DS.build_session(DS.normalize({"kind": "GGG", "web": P, "rows": 3,
+                                          "approximate": "curve", "iterations": 4,
+                                          "optimize-every": 3}))
+    s.settings.ggg_normal = "principal"
+    g = s.grow_steps(60)
+    for ev in g:
+        if ev[0] == "stopped":
+            break
+    else:
+        pytest.fail("growth did not stop")
+    kept = s.P.copy()
+    assert f"kept the {kept.shape[0]} rows" in s.stopped
+    g.close()
+    np.testing.assert_array_equal(s.P, kept)
