@@ -37,7 +37,11 @@ APPROX = "approx"      # the first strip's approximation was switched
 COMMIT = "commit"      # the drag ended keeping the result
 CANCEL = "cancel"      # the drag ended restoring the web
 
-MOVE_EVENTS = ("MOUSEMOVE", "INBETWEEN_MOUSEMOVE")
+#: Mouse moves that re-solve. Not INBETWEEN_MOUSEMOVE: Blender delivers the
+#: positions between two MOUSEMOVE events (a tablet's, or those queued while a
+#: solve ran) as those, and a solve for each put the web ever further behind
+#: the mouse; the MOUSEMOVE after them carries the latest position.
+MOVE_EVENTS = ("MOUSEMOVE",)
 
 
 class DragTool:

@@ -23,6 +23,7 @@ from bpy.props import BoolProperty, FloatProperty, FloatVectorProperty, IntPrope
 
 from ..solver import drag as DR
 from ..solver import iso as ISO
+from ..solver import meshcheck as MC
 from . import drag_logic as DL
 from . import runner, webmesh, webstate
 from .runner import error_line
@@ -144,6 +145,8 @@ def begin(op, context, event):
     op._co0 = read_co32(obj.data)
     op._E_c0 = float(obj.gridshell.E_c)
     op._angle0 = max(obj.gridshell.angle_max)
+    op._flipped0 = flipped_count(session.P)
+    op._pins0 = load_pins(obj)
     op._t0 = time.perf_counter()
     op._oneshot = False
     op._moves = 0
@@ -187,6 +190,8 @@ def _restore(op, context) -> bool:
     """Write the press-time coordinates back; False when the mesh no longer
     has the web's vertex count (edited during the drag) and so cannot take them."""
     obj = _web(op)
+    if obj is not None and hasattr(op, "_pins0"):
+        store_pins(obj, op._pins0)  # a Shift-click pin of this drag goes with it
     if obj is not None and len(obj.data.vertices) * 3 == op._co0.size:
         write_co32(obj.data, op._co0)
         return True
@@ -270,7 +275,8 @@ def finish(op, context, obj) -> None:
         dev = max(ISO.iso_deviation(session.P, tool.drag._start[0]).values())
         msg += (f"; isometry kept within {dev:.2g} (relative); "
                 "Polish returns it to an accurate GGG web")
-    warning = broken_web_warning(obj, getattr(op, "_E_c0", 0.0), dev, getattr(op, "_angle0", 0.0))
+    warning = (broken_web_warning(obj, getattr(op, "_E_c0", 0.0), dev, getattr(op, "_angle0", 0.0))
+               or fold_warning(session.P, getattr(op, "_flipped0", 0)))
     if warning:
         obj.gridshell.status = "drag: " + warning.split(":")[0]
     op.report({"WARNING"} if warning else {"INFO"}, msg + (f"; {warning}" if warning else ""))
@@ -309,9 +315,27 @@ def broken_web_warning(obj, E_c0: float, iso_deviation=None, angle0: float = 0.0
     far_angle = angle > max(BROKEN_ANGLE, 2.0 * angle0)
     if not (pg.E_c > max(BROKEN_FACTOR * E_c0, BROKEN_E_C) or far_angle):
         return ""
+    # a quick flick (one 28-pixel move) leaves such a web too, which a few
+    # Optimize iterations bring back (E_c 4e-4 -> 2e-7): not only "out of reach"
     return (f"the web is far from a {pg.kind} web now (E_c {pg.E_c:.3g}, was {E_c0:.3g}; largest "
-            f"angle error {max(pg.angle_max):.3g}°): the target was out of reach; undo (Ctrl+Z) "
-            "or Optimize")
+            f"angle error {max(pg.angle_max):.3g}°): the drag moved faster than its solver steps "
+            "follow, or the target is out of reach; Optimize, or undo (Ctrl+Z)")
+
+
+def flipped_count(P) -> int:
+    """How many quads of web P (m, n, 3) are folded over (flipped)."""
+    return int(len(MC.flipped_faces(P)))
+
+
+def fold_warning(P, flipped0: int) -> str:
+    """The warning for a drag that folded the web (more flipped quads than
+    the ``flipped0`` it had before), or "": such a drag was reported as a
+    plain success, with E_c small and the fold visible only in the panel."""
+    q = np.asarray(MC.flipped_faces(P), int).ravel()
+    if len(q) <= flipped0:
+        return ""
+    return (f"the drag folded the web ({len(q)} flipped quads, e.g. quad {int(q[0])}; "
+            f"{flipped0} before): undo (Ctrl+Z), or drag it back")
 
 
 def scripted_drag(op, context):
@@ -345,7 +369,7 @@ def scripted_drag(op, context):
     obj.gridshell.status = "isometric drag" if iso else "drag"
     # as the interactive drag: a target out of reach gets a warning, not INFO
     dev = max(ISO.iso_deviation(session.P, P_start).values()) if iso else None
-    warning = broken_web_warning(obj, E_c0, dev, angle0)
+    warning = broken_web_warning(obj, E_c0, dev, angle0) or fold_warning(session.P, flipped_count(P_start))
     msg = f"dragged vertex {op.vertex}: " + webstate.summary(obj)
     op.report({"WARNING"} if warning else {"INFO"}, msg + (f"; {warning}" if warning else ""))
     return {"FINISHED"}

@@ -183,10 +183,18 @@ def test_shift_click_pins_and_pinned_vertices_hold():
                 first=ev("LEFTMOUSE", "PRESS", x, y))
     assert res[-1] == {"FINISHED"}
     assert np.array_equal(co32(web).reshape(-1, 3)[pin], before)
-    # in a running modal (panel button), Shift-click toggles without finishing
+    # in a running modal (panel button), Shift-click toggles without finishing;
+    # Esc takes the drag's pin changes back with it (it kept them, with no
+    # undo step, while saying the web was as it was)
     op = StandIn()
     res = drive(op, [ev("LEFTMOUSE", "PRESS", px, py, shift=True), ev("ESC", "PRESS")])
     assert res == [{"RUNNING_MODAL"}, {"RUNNING_MODAL"}, {"CANCELLED"}]
+    assert list(web["gridshell_pins"]) == [pin]
+    # a drag committed after the toggle keeps it
+    x, y = screen_xy(web, V)
+    res = drive(StandIn(), [ev("LEFTMOUSE", "PRESS", px, py, shift=True), ev("LEFTMOUSE", "PRESS", x, y),
+                            ev("MOUSEMOVE", x=x + 5, y=y + 5), ev("LEFTMOUSE", "RELEASE", x + 5, y + 5)])
+    assert res[-1] == {"FINISHED"}
     assert "gridshell_pins" not in web
 
 
@@ -794,3 +802,39 @@ def test_live_guide_follows_a_shared_guide_on_every_web(no_handler):
     assert np.abs(co32(a) - co32(b)).max() < 1e-5  # the same web for the same guide
     assert LG._others_waiting(bpy.context.scene, vl, state) is False
     gs.live_guide = False
+
+
+def test_a_drag_that_folds_the_web_is_warned_about():
+    """On an AAG web a 36-pixel drag folds a quad at the far end of the first
+    strip while E_c stays small: it was reported as a plain success."""
+    MC = sys.modules[f"{MODULE}.solver.meshcheck"]
+    web = build(curve=make_curve(), kind="AAG")
+    assert len(MC.flipped_faces(stored_P(web))) == 0
+    x, y = screen_xy(web, V)
+    op = StandIn()
+    moves = [ev("MOUSEMOVE", x=x + 6 * k, y=y + 4 * k) for k in range(1, 6)]
+    res = drive(op, moves + [ev("LEFTMOUSE", "RELEASE", x + 30, y + 20)], first=ev("LEFTMOUSE", "PRESS", x, y))
+    assert res[-1] == {"FINISHED"}
+    flipped = MC.flipped_faces(stored_P(web))
+    assert len(flipped) > 0  # the case: this drag does fold the web
+    kind, msg = op.reports[-1]
+    assert kind == "WARNING" and "folded the web" in msg and f"quad {int(flipped[0])}" in msg, op.reports
+
+
+def test_in_between_mouse_moves_do_not_each_solve():
+    """The positions Blender queues between two MOUSEMOVE events (a tablet's,
+    or those that arrive while a solve runs) each ran a full solve, putting
+    the web ever further behind the mouse; the next MOUSEMOVE has the latest."""
+    web = build(curve=make_curve(), kind="GGG")
+    x, y = screen_xy(web, V)
+    op = StandIn()
+    res = drive(op, [ev("INBETWEEN_MOUSEMOVE", x=x + 3, y=y + 2), ev("INBETWEEN_MOUSEMOVE", x=x + 6, y=y + 4)],
+                first=ev("LEFTMOUSE", "PRESS", x, y))
+    assert res == [{"RUNNING_MODAL"}] * 3
+    assert op._tool.drag is None or op._tool.drag.moves == 0
+    P0 = co32(web).copy()
+    cls = bpy.types.GRIDSHELL_OT_drag_vertex
+    with override():
+        assert cls.modal(op, bpy.context, ev("MOUSEMOVE", x=x + 9, y=y + 6)) == {"RUNNING_MODAL"}
+        assert op._tool.drag.moves == 1 and not np.array_equal(co32(web), P0)
+        assert cls.modal(op, bpy.context, ev("ESC", "PRESS")) == {"CANCELLED"}
