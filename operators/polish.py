@@ -11,6 +11,11 @@ from . import runner, webstate
 from .base import SolverOperator, active_web, poll_active_web, restore_start
 
 
+#: Largest angle error (degrees) a polished web may keep without a warning,
+#: as a committed drag (drag_vertex.BROKEN_ANGLE).
+POLISH_ANGLE_LIMIT = 30.0
+
+
 def make_polish_job(context, iterations: int, tolerance: float):
     """A :class:`runner.Job` polishing the active web: progress per
     iteration, Esc keeps the best state (a 100 x 100 web took 12 s)."""
@@ -34,6 +39,12 @@ def make_polish_job(context, iterations: int, tolerance: float):
             msg += (f"; E_c is still above the tolerance {tolerance:g}: Polish again or give "
                     "it more iterations")
             pg.status = "polish stopped above the tolerance: " + pg.status.split(": ", 1)[1]
+            job.finish_level = "WARNING"
+        elif max(pg.angle_max) > POLISH_ANGLE_LIMIT:
+            # E_c sums over the web: a corner dragged far polished to E_c 6e-6
+            # and was "polished" with 39° of angle error left at one node
+            msg += (f"; an angle error of {max(pg.angle_max):.3g}° remains (E_c sums over the "
+                    "web): Polish again, Optimize, or undo the drag (Ctrl+Z)")
             job.finish_level = "WARNING"
         job.finish_message = msg
 

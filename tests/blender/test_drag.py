@@ -838,3 +838,37 @@ def test_in_between_mouse_moves_do_not_each_solve():
         assert cls.modal(op, bpy.context, ev("MOUSEMOVE", x=x + 9, y=y + 6)) == {"RUNNING_MODAL"}
         assert op._tool.drag.moves == 1 and not np.array_equal(co32(web), P0)
         assert cls.modal(op, bpy.context, ev("ESC", "PRESS")) == {"CANCELLED"}
+
+
+def test_polish_that_leaves_a_large_angle_error_says_so():
+    """An isometric drag of a boundary corner, then Polish: E_c reached 6e-6
+    (below the tolerance) and it said "polished", with 39 degrees of angle
+    error left at one node."""
+    web = build(curve=make_curve(), kind="GGG")
+    corner = 5 * 14 + 13
+    gs = bpy.context.scene.gridshell
+    gs.isometric = True
+    try:
+        x, y = screen_xy(web, corner)
+        moves = [ev("MOUSEMOVE", x=x + 5 * k, y=y + 10 * k / 3) for k in range(1, 7)]
+        res = drive(StandIn(), moves + [ev("LEFTMOUSE", "RELEASE", x + 30, y + 20)],
+                    first=ev("LEFTMOUSE", "PRESS", x, y))
+        assert res[-1] == {"FINISHED"}
+    finally:
+        gs.isometric = False
+    job = mod("polish").make_polish_job(bpy.context, 30, 1e-5)
+    while not job.advance(budget=1e9):
+        pass
+    job.show()
+    job.finish_cb(bpy.context, job)
+    assert web.gridshell.E_c <= 1e-5  # below the tolerance: "polished" by E_c alone
+    assert max(web.gridshell.angle_max) > mod("polish").POLISH_ANGLE_LIMIT  # the case
+    assert job.finish_level == "WARNING" and "angle error" in job.finish_message
+    # an ordinary polish stays INFO
+    web2 = build(curve=make_curve("Arc2"), kind="GGG")
+    job = mod("polish").make_polish_job(bpy.context, 30, 1e-5)
+    while not job.advance(budget=1e9):
+        pass
+    job.show()
+    job.finish_cb(bpy.context, job)
+    assert job.finish_level == "INFO" and "angle error" not in job.finish_message
