@@ -305,3 +305,24 @@ def helicoid_agg_normals(m, n, delta=0.05, pitch=1.0, C=0.5):
     """Unit normal (h sin v, -h cos v, u) / sqrt(u² + h²), shape (m, n, 3)."""
     u, v = helicoid_params(m, n, delta, pitch, C)
     return _unit(np.stack([pitch * np.sin(v), -pitch * np.cos(v), u], axis=-1))
+
+
+def python_calls(f) -> int:
+    """How many Python-level function calls ``f()`` makes (C calls not
+    counted): a vectorized function makes as many for a large input as for a
+    small one, which a per-vertex Python loop does not."""
+    import sys
+
+    count = [0]
+
+    def prof(frame, event, arg):
+        if event == "call":
+            count[0] += 1
+
+    old = sys.getprofile()
+    sys.setprofile(prof)
+    try:
+        f()
+    finally:
+        sys.setprofile(old)
+    return count[0]

@@ -280,15 +280,22 @@ def test_no_false_inflections():
 
 
 def test_inflections_vectorized_scale():
-    # 200k points in well under a second: no per-vertex Python loop.
-    import time
-    t = np.linspace(-2, 2, 200_001)
-    X = np.stack([t, np.sin(t), 0 * t], 1)
-    t0 = time.perf_counter()
-    idx = curves.inflections(X)
-    curves.frames(X)
-    curves.resample(X, 50_000)
-    assert time.perf_counter() - t0 < 2.0
+    """No per-vertex Python loop: as many Python calls for 200 001 points as
+    for 2 001 (counted, not timed: a timed test fails on a busy machine, and
+    speed figures belong in bench/)."""
+    from tests.analytic import python_calls
+
+    def run(N):
+        t = np.linspace(-2, 2, N)
+        X = np.stack([t, np.sin(t), 0 * t], 1)
+        out = {}
+        n = python_calls(lambda: out.update(idx=curves.inflections(X), f=curves.frames(X),
+                                            r=curves.resample(X, N // 4)))
+        return n, out["idx"]
+
+    n_small, _ = run(2_001)
+    n_big, idx = run(200_001)
+    assert n_big <= 1.1 * n_small + 10
     assert idx.size == 1 and abs(idx[0] - 100_000) <= 2
 
 

@@ -278,18 +278,21 @@ def test_curve5_growth_paper_beats_offset(kind):
     assert e["paper"] < 1e-2
 
 
-def test_rows_are_fast_enough():
-    """A 36-column row is a few vectorized NumPy passes (measured ≈ 0.5 ms GGG,
-    2-5 ms AGG/AAG with 10 sweeps)."""
-    import time
-    X = np.stack([np.linspace(0, 3, 36), np.sin(np.linspace(0, 3, 36)), 0.1 * np.linspace(0, 3, 36) ** 2], 1)
-    S = ST.first_strip(X, "GGG")
+def test_rows_are_vectorized():
+    """A row is a few vectorized NumPy passes (≈ 0.5 ms GGG, 2-5 ms AGG/AAG
+    with 10 sweeps at 36 columns): as many Python calls for 360 columns as
+    for 36 (counted, not timed: a timed test fails on a busy machine)."""
+    from tests.analytic import python_calls
+
+    def strip(n):
+        u = np.linspace(0, 3, n)
+        return ST.first_strip(np.stack([u, np.sin(u), 0.1 * u ** 2], 1), "GGG")
+
+    S36, S360 = strip(36), strip(360)
     for kind in ("GGG", "AGG", "AAG"):
-        PR.propagate_row(S, kind)
-        t = time.perf_counter()
-        for _ in range(10):
-            PR.propagate_row(S, kind)
-        assert (time.perf_counter() - t) / 10 < 0.05
+        small = python_calls(lambda: PR.propagate_row(S36, kind))
+        big = python_calls(lambda: PR.propagate_row(S360, kind))
+        assert big <= 1.1 * small + 10, (kind, small, big)
 
 
 # --------------------------------------------------------------------------- propagation_error, errors
