@@ -122,8 +122,8 @@ def _fabricate_parser(sub):
     A("--cols", type=int, help="row length of web files without a gridshell-web header")
     A("--diagonal", choices=DS.CHOICES["diagonal"], default="auto",
       help="diagonal W runs on: main (r,c)->(r+1,c+1), mirrored (r,c)->(r+1,c-1) or auto "
-           "(default: the one with the lower E_c; a mirrored web's columns are numbered "
-           "from the other end)")
+           "(default: main for a file with our header, else mirrored only when its E_c is "
+           "clearly lower; a mirrored web's columns are numbered from the other end)")
     A("--every", type=int, default=1, metavar="K",
       help="keep every k-th polyline of each family (default 1)")
     A("--trim", help="keep index ranges, e.g. V:2:30,U:3:20,W:-5:5")
