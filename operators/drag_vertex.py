@@ -145,7 +145,7 @@ def begin(op, context, event):
     op._co0 = read_co32(obj.data)
     op._E_c0 = float(obj.gridshell.E_c)
     op._angle0 = max(obj.gridshell.angle_max)
-    op._flipped0 = flipped_count(session.P)
+    op._flipped0 = flipped_quads(session.P)
     op._pins0 = load_pins(obj)
     op._t0 = time.perf_counter()
     op._oneshot = False
@@ -186,12 +186,14 @@ def _web(op):
     return obj
 
 
-def _restore(op, context) -> bool:
+def _restore(op, context, pins: bool = True) -> bool:
     """Write the press-time coordinates back; False when the mesh no longer
-    has the web's vertex count (edited during the drag) and so cannot take them."""
+    has the web's vertex count (edited during the drag) and so cannot take them.
+    ``pins``: the press-time pins too (a cancelled drag pushes no undo step,
+    so its Shift-click pins go with it; a finished one without a move keeps them)."""
     obj = _web(op)
-    if obj is not None and hasattr(op, "_pins0"):
-        store_pins(obj, op._pins0)  # a Shift-click pin of this drag goes with it
+    if pins and obj is not None and hasattr(op, "_pins0"):
+        store_pins(obj, op._pins0)
     if obj is not None and len(obj.data.vertices) * 3 == op._co0.size:
         write_co32(obj.data, op._co0)
         return True
@@ -247,10 +249,11 @@ def modal(op, context, event):
     except Exception as exc:  # noqa: BLE001 - restore the web, one line
         if tool.drag is not None and not tool.drag.done:
             tool.drag.cancel()
+        gone = _web(op) is None
         restored = _restore(op, context)
         _end(op, context)
         op.report({"ERROR"}, "Drag Web Vertex: " + error_line(exc) + (
-            "; the web is as it was" if restored else
+            "" if gone else "; the web is as it was" if restored else
             "; its mesh was edited during the drag and keeps the drag's last coordinates: "
             "undo (Ctrl+Z) or Reset"))
         return {"CANCELLED"}
@@ -261,7 +264,7 @@ def finish(op, context, obj) -> None:
     tool: DL.DragTool = op._tool
     session = tool.session
     if tool.drag is None or tool.drag.moves == 0:
-        _restore(op, context)
+        _restore(op, context, pins=False)  # FINISHED: its undo step holds the pins set meanwhile
         op.report({"INFO"}, "no move: the web is unchanged")
         return
     webmesh.write_coords(obj.data, session.P)
@@ -276,7 +279,7 @@ def finish(op, context, obj) -> None:
         msg += (f"; isometry kept within {dev:.2g} (relative); "
                 "Polish returns it to an accurate GGG web")
     warning = (broken_web_warning(obj, getattr(op, "_E_c0", 0.0), dev, getattr(op, "_angle0", 0.0))
-               or fold_warning(session.P, getattr(op, "_flipped0", 0)))
+               or fold_warning(session.P, getattr(op, "_flipped0", ())))
     if warning:
         obj.gridshell.status = "drag: " + warning.split(":")[0]
     op.report({"WARNING"} if warning else {"INFO"}, msg + (f"; {warning}" if warning else ""))
@@ -322,20 +325,20 @@ def broken_web_warning(obj, E_c0: float, iso_deviation=None, angle0: float = 0.0
             "follow, or the target is out of reach; Optimize, or undo (Ctrl+Z)")
 
 
-def flipped_count(P) -> int:
-    """How many quads of web P (m, n, 3) are folded over (flipped)."""
-    return int(len(MC.flipped_faces(P)))
+def flipped_quads(P) -> np.ndarray:
+    """The folded-over (flipped) quads of web P (m, n, 3), sorted indices."""
+    return np.unique(np.asarray(MC.flipped_faces(P), np.int64).ravel())
 
 
-def fold_warning(P, flipped0: int) -> str:
-    """The warning for a drag that folded the web (more flipped quads than
-    the ``flipped0`` it had before), or "": such a drag was reported as a
+def fold_warning(P, flipped0) -> str:
+    """The warning for a drag that folded the web (quads flipped that were
+    not among ``flipped0`` before it), or "": such a drag was reported as a
     plain success, with E_c small and the fold visible only in the panel."""
-    q = np.asarray(MC.flipped_faces(P), int).ravel()
-    if len(q) <= flipped0:
+    new = np.setdiff1d(flipped_quads(P), np.asarray(flipped0, np.int64))
+    if not len(new):
         return ""
-    return (f"the drag folded the web ({len(q)} flipped quads, e.g. quad {int(q[0])}; "
-            f"{flipped0} before): undo (Ctrl+Z), or drag it back")
+    return (f"the drag folded the web ({len(new)} quad{'s' if len(new) > 1 else ''} flipped, e.g. "
+            f"quad {int(new[0])}): undo (Ctrl+Z), or drag it back")
 
 
 def scripted_drag(op, context):
@@ -369,7 +372,7 @@ def scripted_drag(op, context):
     obj.gridshell.status = "isometric drag" if iso else "drag"
     # as the interactive drag: a target out of reach gets a warning, not INFO
     dev = max(ISO.iso_deviation(session.P, P_start).values()) if iso else None
-    warning = broken_web_warning(obj, E_c0, dev, angle0) or fold_warning(session.P, flipped_count(P_start))
+    warning = broken_web_warning(obj, E_c0, dev, angle0) or fold_warning(session.P, flipped_quads(P_start))
     msg = f"dragged vertex {op.vertex}: " + webstate.summary(obj)
     op.report({"WARNING"} if warning else {"INFO"}, msg + (f"; {warning}" if warning else ""))
     return {"FINISHED"}

@@ -383,11 +383,7 @@ def _run(scene, view_layer, depsgraph):
 @persistent
 def on_depsgraph_update(scene, depsgraph):
     gs = getattr(scene, "gridshell", None)
-    if gs is None:
-        return
-    if not gs.live_guide:
-        if STATE.more:  # switched off while settling (no tick may be pending to see it)
-            forget_follow_ups(STATE)
+    if gs is None or not gs.live_guide:  # switched off: props' update callback forgets the rounds
         return
     _run(scene, bpy.context.view_layer, depsgraph)
 

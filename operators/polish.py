@@ -11,8 +11,8 @@ from . import runner, webstate
 from .base import SolverOperator, active_web, poll_active_web, restore_start
 
 
-#: Largest angle error (degrees) a polished web may keep without a warning,
-#: as a committed drag (drag_vertex.BROKEN_ANGLE).
+#: Largest angle error (degrees) a polished web may keep without a warning
+#: (the level of drag_vertex.BROKEN_ANGLE, but absolute: Polish is to end accurate).
 POLISH_ANGLE_LIMIT = 30.0
 
 
@@ -44,7 +44,8 @@ def make_polish_job(context, iterations: int, tolerance: float):
             # E_c sums over the web: a corner dragged far polished to E_c 6e-6
             # and was "polished" with 39° of angle error left at one node
             msg += (f"; an angle error of {max(pg.angle_max):.3g}° remains (E_c sums over the "
-                    "web): Polish again, Optimize, or undo the drag (Ctrl+Z)")
+                    "web): Polish again, Optimize, or undo (Ctrl+Z)")
+            pg.status = "polished, with a large angle error: " + pg.status.split(": ", 1)[1]
             job.finish_level = "WARNING"
         job.finish_message = msg
 

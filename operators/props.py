@@ -55,6 +55,16 @@ def _weight_props(prefix_doc=""):
     }
 
 
+def _live_guide_switched(self, context):
+    """Switched off, Live Guide drops the follow-up rounds of a web still
+    settling: the switch itself sends no depsgraph update, so nothing else
+    would see it, and switched on again they re-solved a web nobody edited."""
+    if not self.live_guide:
+        from . import live_guide
+
+        live_guide.forget_follow_ups()
+
+
 class GridshellSettings(bpy.types.PropertyGroup):
     """Settings for a new web (``scene.gridshell``)."""
 
@@ -97,7 +107,7 @@ class GridshellSettings(bpy.types.PropertyGroup):
                             description="GGG webs: Drag Web Vertex holds every quad's diagonal "
                                         "lengths and their dot product (paper Eq. 24) instead "
                                         "of the web energy; Polish afterwards")
-    live_guide: BoolProperty(name="Live Guide", default=False,
+    live_guide: BoolProperty(name="Live Guide", default=False, update=_live_guide_switched,
                              description="After each edit of the active web's guide curve, "
                                          "optimize the web briefly (at most 10 iterations per "
                                          "round, throttled); the Reset point stays")

@@ -157,13 +157,14 @@ def _walk_piece(co, S, deg, piece):
     return co[np.array(walk(start))]
 
 
-def _hidden(obj) -> bool:
-    """Disabled in viewports or not visible in the view layer (an excluded
-    collection): not a modifier that deleted its geometry."""
-    try:
-        return bool(obj.hide_viewport or not obj.visible_get())
-    except (RuntimeError, ReferenceError):
+def _hidden(obj, depsgraph) -> bool:
+    """Disabled in viewports or in an excluded collection (not in the view
+    layer), the cases the depsgraph leaves out: not a modifier that deleted
+    its geometry, nor the eye icon (H), whose objects are still evaluated."""
+    if obj.hide_viewport:
         return True
+    vl = getattr(depsgraph, "view_layer", None)
+    return vl is not None and vl.objects.get(obj.name) != obj
 
 
 def read_curve(obj, depsgraph, role: str = "curve", min_points: int = 3):
@@ -189,7 +190,7 @@ def read_curve(obj, depsgraph, role: str = "curve", min_points: int = 3):
     # leaves it out (or, once a property points at it, evaluates it to
     # nothing), so its modifiers and constraints are not applied and its
     # placement is the one it had when last evaluated
-    left_out = (len(co) == 0 and (not evaluated or _hidden(obj))
+    left_out = (len(co) == 0 and (not evaluated or _hidden(obj, depsgraph))
                 and any(len(sp.points) + len(sp.bezier_points) for sp in data.splines))
     if not evaluated or left_out:
         notes.append(f"'{obj.name}' is hidden from the viewport or in an excluded collection: "

@@ -308,21 +308,23 @@ def helicoid_agg_normals(m, n, delta=0.05, pitch=1.0, C=0.5):
 
 
 def python_calls(f) -> int:
-    """How many Python-level function calls ``f()`` makes (C calls not
-    counted): a vectorized function makes as many for a large input as for a
-    small one, which a per-vertex Python loop does not."""
+    """How many Python lines ``f()`` executes (in every Python frame it
+    enters): a vectorized function runs as many for a large input as for a
+    small one, which a per-vertex Python loop does not, even one whose body
+    is NumPy calls only."""
     import sys
 
     count = [0]
 
-    def prof(frame, event, arg):
-        if event == "call":
+    def trace(frame, event, arg):
+        if event == "line":
             count[0] += 1
+        return trace
 
-    old = sys.getprofile()
-    sys.setprofile(prof)
+    old = sys.gettrace()
+    sys.settrace(trace)
     try:
         f()
     finally:
-        sys.setprofile(old)
+        sys.settrace(old)
     return count[0]

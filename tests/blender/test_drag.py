@@ -196,6 +196,13 @@ def test_shift_click_pins_and_pinned_vertices_hold():
                             ev("MOUSEMOVE", x=x + 5, y=y + 5), ev("LEFTMOUSE", "RELEASE", x + 5, y + 5)])
     assert res[-1] == {"FINISHED"}
     assert "gridshell_pins" not in web
+    # and so does a click released without a move (FINISHED: its undo step holds the pin)
+    x, y = screen_xy(web, V)
+    px, py = screen_xy(web, pin)  # the drag above moved the web
+    res = drive(StandIn(), [ev("LEFTMOUSE", "PRESS", px, py, shift=True), ev("LEFTMOUSE", "PRESS", x, y),
+                            ev("LEFTMOUSE", "RELEASE", x, y)])
+    assert res[-1] == {"FINISHED"}
+    assert list(web["gridshell_pins"]) == [pin]
 
 
 def test_several_pins_are_all_kept_and_unpinning_leaves_none_behind():
@@ -818,7 +825,7 @@ def test_a_drag_that_folds_the_web_is_warned_about():
     flipped = MC.flipped_faces(stored_P(web))
     assert len(flipped) > 0  # the case: this drag does fold the web
     kind, msg = op.reports[-1]
-    assert kind == "WARNING" and "folded the web" in msg and f"quad {int(flipped[0])}" in msg, op.reports
+    assert kind == "WARNING" and "folded the web" in msg and f"quad {int(min(flipped))}" in msg, op.reports
 
 
 def test_in_between_mouse_moves_do_not_each_solve():
@@ -872,3 +879,16 @@ def test_polish_that_leaves_a_large_angle_error_says_so():
     job.show()
     job.finish_cb(bpy.context, job)
     assert job.finish_level == "INFO" and "angle error" not in job.finish_message
+
+
+def test_switching_live_guide_off_forgets_the_follow_ups_at_once():
+    """The switch sends no depsgraph update, so the handler never saw it: a
+    web stayed "settling" and its follow-up rounds waited for the next on."""
+    LG = mod("live_guide")
+    web = build(curve=make_curve(), kind="GGG")
+    gs = bpy.context.scene.gridshell
+    gs.live_guide = True
+    web.gridshell.status = "live guide (settling)"
+    LG.STATE.more[web.name] = 3
+    gs.live_guide = False  # the property's update callback
+    assert not LG.STATE.more and web.gridshell.status == "live guide"

@@ -13,7 +13,7 @@ import pytest
 
 import bpy
 
-from gs_helpers import (GUIDE, MODULE, ReportingStandIn, build, check_consistent, make_curve,
+from gs_helpers import (GUIDE, MODULE, ReportingStandIn, build, check_consistent, configure, make_curve,
                         solver, stored_P, view3d, web_array)
 
 
@@ -544,3 +544,19 @@ def test_a_curve_never_evaluated_is_read_from_its_points(how):
     assert "hidden from the viewport or in an excluded collection" in web.gridshell.warning
     ref = build(curve=make_curve("Shown"), kind="GGG")
     assert np.abs(web_array(web) - web_array(ref)).max() < 1e-6
+
+
+def test_a_curve_emptied_by_its_modifier_is_refused_even_when_eye_hidden():
+    """Only a curve the depsgraph leaves out (disabled in viewports, in an
+    excluded collection) is read from its splines' points: one whose
+    modifier deletes its geometry is refused, also when hidden with the eye
+    icon (H), whose objects are still evaluated."""
+    cu = make_curve("Emptied")
+    mod = cu.modifiers.new("Empty", "NODES")
+    mod.node_group = bpy.data.node_groups.new("Nothing", "GeometryNodeTree")  # no output: no geometry
+    for hidden in (False, True):
+        cu.hide_set(hidden)
+        bpy.context.view_layer.update()
+        configure(curve=cu, kind="GGG")
+        with pytest.raises(RuntimeError, match="is empty"):
+            bpy.ops.gridshell.build_web()
