@@ -14,11 +14,32 @@ def _interrupted(exc: BaseException) -> bool:
     return False
 
 
+#: Set by :func:`_on_sigint`: a Ctrl+C arrived. An interrupt inside a C
+#: extension's import of NumPy (SciPy's) is printed by NumPy and replaced by
+#: "ImportError: numpy._core.multiarray failed to import", with no link back
+#: to the KeyboardInterrupt: only this flag tells that import error from a
+#: broken installation.
+SIGINT_SEEN = False
+
+
+def _on_sigint(signum, frame):
+    """SIGINT handler: Python's own (raise KeyboardInterrupt), noting it first."""
+    global SIGINT_SEEN
+    SIGINT_SEEN = True
+    raise KeyboardInterrupt
+
+
 def _run() -> int:
+    import signal
+
+    try:
+        signal.signal(signal.SIGINT, _on_sigint)
+    except ValueError:  # not the main thread (run from a test's thread): Python's own stays
+        pass
     try:
         from .cli import main  # NumPy and SciPy load here
     except BaseException as exc:  # noqa: BLE001 - only an interrupt is ours to word
-        if _interrupted(exc):
+        if _interrupted(exc) or SIGINT_SEEN:
             print("error: interrupted", file=sys.stderr)
             return 130
         raise

@@ -898,6 +898,53 @@ def test_an_interrupt_inside_an_import_error_is_an_interrupt():
     assert not M._interrupted(ImportError("no module named x"))
 
 
+def test_an_interrupt_that_numpy_turns_into_an_import_error_is_an_interrupt(monkeypatch, capsys):
+    """Ctrl+C while SciPy's C extensions import NumPy: NumPy prints the
+    KeyboardInterrupt and raises "numpy._core.multiarray failed to import"
+    with no link back to it, which came out as a traceback and exit 1 (seen
+    once in CI). The SIGINT handler's flag tells it from a broken install."""
+    import signal
+
+    import solver
+    import solver.__main__ as M
+
+    class NumpyLike:
+        def find_spec(self, name, path=None, target=None):
+            if name == "solver.cli":
+                try:
+                    M._on_sigint(signal.SIGINT, None)  # what the real signal runs
+                except KeyboardInterrupt:
+                    pass  # NumPy's import_array prints it and goes on to...
+                raise ImportError("numpy._core.multiarray failed to import")
+            return None
+
+    monkeypatch.setattr(M, "SIGINT_SEEN", False)
+    monkeypatch.delitem(sys.modules, "solver.cli", raising=False)
+    monkeypatch.delattr(solver, "cli", raising=False)
+    monkeypatch.setattr(sys, "meta_path", [NumpyLike()] + sys.meta_path)
+    old = signal.getsignal(signal.SIGINT)
+    try:
+        assert M._run() == 130
+    finally:
+        signal.signal(signal.SIGINT, old)
+    assert capsys.readouterr().err.strip() == "error: interrupted"
+    # without a Ctrl+C the same import error is not an interrupt
+    monkeypatch.setattr(M, "SIGINT_SEEN", False)
+
+    class Broken:
+        def find_spec(self, name, path=None, target=None):
+            if name == "solver.cli":
+                raise ImportError("numpy._core.multiarray failed to import")
+            return None
+
+    monkeypatch.setattr(sys, "meta_path", [Broken()] + sys.meta_path[1:])
+    try:
+        with pytest.raises(ImportError):
+            M._run()
+    finally:
+        signal.signal(signal.SIGINT, old)
+
+
 def test_a_bent_three_point_curve_is_enough_when_resampled(tmp_path):
     """Blender's reader takes 3 points, then the solver asked for 4 and
     pointed at --cols, although the curve was being resampled to --cols."""
