@@ -145,7 +145,6 @@ def begin(op, context, event):
     op._co0 = read_co32(obj.data)
     op._E_c0 = float(obj.gridshell.E_c)
     op._angle0 = max(obj.gridshell.angle_max)
-    op._flipped0 = flipped_quads(session.P)
     op._pins0 = load_pins(obj)
     op._t0 = time.perf_counter()
     op._oneshot = False
@@ -279,7 +278,7 @@ def finish(op, context, obj) -> None:
         msg += (f"; isometry kept within {dev:.2g} (relative); "
                 "Polish returns it to an accurate GGG web")
     warning = (broken_web_warning(obj, getattr(op, "_E_c0", 0.0), dev, getattr(op, "_angle0", 0.0))
-               or fold_warning(session.P, getattr(op, "_flipped0", ())))
+               or fold_warning(session.P, flipped_quads(tool.drag._start[0])))  # at commit, not per press
     if warning:
         obj.gridshell.status = "drag: " + warning.split(":")[0]
     op.report({"WARNING"} if warning else {"INFO"}, msg + (f"; {warning}" if warning else ""))
