@@ -306,25 +306,3 @@ def helicoid_agg_normals(m, n, delta=0.05, pitch=1.0, C=0.5):
     u, v = helicoid_params(m, n, delta, pitch, C)
     return _unit(np.stack([pitch * np.sin(v), -pitch * np.cos(v), u], axis=-1))
 
-
-def python_calls(f) -> int:
-    """How many Python lines ``f()`` executes (in every Python frame it
-    enters): a vectorized function runs as many for a large input as for a
-    small one, which a per-vertex Python loop does not, even one whose body
-    is NumPy calls only."""
-    import sys
-
-    count = [0]
-
-    def trace(frame, event, arg):
-        if event == "line":
-            count[0] += 1
-        return trace
-
-    old = sys.gettrace()
-    sys.settrace(trace)
-    try:
-        f()
-    finally:
-        sys.settrace(old)
-    return count[0]

@@ -280,16 +280,16 @@ def test_no_false_inflections():
 
 
 def test_inflections_vectorized_scale():
-    """No per-vertex Python loop: as many Python calls for 200 001 points as
+    """No per-vertex Python loop: as many Python lines run for 200 001 points as
     for 2 001 (counted, not timed: a timed test fails on a busy machine, and
     speed figures belong in bench/)."""
-    from tests.analytic import python_calls
+    from tests.vectorized import python_lines
 
     def run(N):
         t = np.linspace(-2, 2, N)
         X = np.stack([t, np.sin(t), 0 * t], 1)
         out = {}
-        n = python_calls(lambda: out.update(idx=curves.inflections(X), f=curves.frames(X),
+        n = python_lines(lambda: out.update(idx=curves.inflections(X), f=curves.frames(X),
                                             r=curves.resample(X, N // 4)))
         return n, out["idx"]
 

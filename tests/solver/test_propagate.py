@@ -280,9 +280,9 @@ def test_curve5_growth_paper_beats_offset(kind):
 
 def test_rows_are_vectorized():
     """A row is a few vectorized NumPy passes (≈ 0.5 ms GGG, 2-5 ms AGG/AAG
-    with 10 sweeps at 36 columns): as many Python calls for 360 columns as
+    with 10 sweeps at 36 columns): as many Python lines run for 360 columns as
     for 36 (counted, not timed: a timed test fails on a busy machine)."""
-    from tests.analytic import python_calls
+    from tests.vectorized import python_lines
 
     def strip(n):
         u = np.linspace(0, 3, n)
@@ -290,8 +290,8 @@ def test_rows_are_vectorized():
 
     S36, S360 = strip(36), strip(360)
     for kind in ("GGG", "AGG", "AAG"):
-        small = python_calls(lambda: PR.propagate_row(S36, kind))
-        big = python_calls(lambda: PR.propagate_row(S360, kind))
+        small = python_lines(lambda: PR.propagate_row(S36, kind))
+        big = python_lines(lambda: PR.propagate_row(S360, kind))
         assert big <= 1.1 * small + 10, (kind, small, big)
 
 
