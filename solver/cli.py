@@ -155,8 +155,7 @@ def cmd_fabricate(args) -> int:
     P, diagonal = DS.orient_web(P, W.check_kind(kind), args.diagonal, header, _stderr)
     fab = fabricate(P, kind, every=args.every, trim=args.trim, width=args.width,
                     thickness=args.thickness, material=args.material, unit_scale=args.unit_scale,
-                    shift=args.shift, name=f"web file {args.web!r}")
-    fab.diagonal = diagonal
+                    shift=args.shift, name=f"web file {args.web!r}", diagonal=diagonal)
     outdir.write(args.out, cutfiles.all_files(fab, P))  # everything built before anything is written
     for line in fab.check_warnings():  # the files are written, but say they are not buildable
         _stderr(line)

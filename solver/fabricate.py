@@ -454,7 +454,7 @@ def _check_trim_in_web(trim, m, n):
 
 def fabricate(P, kind, every=1, trim=None, width=None, thickness=None, material=None,
               unit_scale=1.0, normals=None, shift=None, r0=None, c0=None, check=True,
-              name="the web"):
+              name="the web", diagonal="main"):
     """Flat slats, node schedule and checks of web ``P`` (m, n, 3).
 
     every : keep every k-th polyline (see :mod:`solver.slats`).
@@ -466,6 +466,8 @@ def fabricate(P, kind, every=1, trim=None, width=None, thickness=None, material=
     unit_scale : metres per scene unit (only for the cut files).
     normals : web normals (see :func:`solver.slats.inner_normals`).
     shift : None or the family "V", "U" or "W" shifted by half a node spacing.
+    diagonal : the diagonal W ran on in the input, for the report ("mirrored":
+        P is the input oriented by :func:`solver.design.orient_web`).
     check : run the mesh checks: flipped faces and self-intersections of the
         web (:func:`solver.meshcheck.check_web`, quad indices) and collisions
         between slats (:func:`solver.meshcheck.slat_collisions` on the flat
@@ -604,7 +606,7 @@ def fabricate(P, kind, every=1, trim=None, width=None, thickness=None, material=
     # two points (the stubs every k leaves at the corners, a trim's short ends)
     checks["loose_slats"] = [s.id for s in flat if len(s.node_pos) < 2]
     return Fabrication(kind, m, n, k, trim, float(width), float(thickness), mat, float(unit_scale),
-                       shift, float(spacing), flat, nodes, checks)
+                       shift, float(spacing), flat, nodes, checks, diagonal)
 
 
 def _shift_stations(P, flat, nodes, S, k):
