@@ -89,6 +89,15 @@ class GRIDSHELL_OT_extract_slats(bpy.types.Operator):
         total = sum(s.length for f in W.FAMILIES for s in slats[f])
         self.report({"INFO"}, f"Extracted slats of '{web.name}' into '{coll.name}': "
                               f"{', '.join(made)}; total length {total:.3f}")
+        # slats of an earlier run outside the collection (the user deleted
+        # the collection but kept its objects): not ours to remove any more,
+        # but new ones beside them (".001") were a silent surprise
+        stray = [o.name for o in bpy.data.objects
+                 if o.library is None and o.get(KEY) == web and coll not in o.users_collection]
+        if stray:
+            self.report({"INFO"}, f"Note: {len(stray)} earlier slat object{'s' if len(stray) > 1 else ''} "
+                                  f"of '{web.name}' lie outside '{coll.name}' ('{stray[0]}'"
+                                  f"{' ...' if len(stray) > 1 else ''}); they were left as they are")
         if overlap:
             self.report({"WARNING"}, overlap)
         return {"FINISHED"}

@@ -343,3 +343,23 @@ def test_appended_slats_renamed_for_a_name_clash_are_still_the_webs(tmp_path):
     assert all(c.name in bpy.data.objects for c in copies)
     assert len([o for o in bpy.data.objects if o.get("gridshell_slats_web") == app]) == 4
     assert set(coll.objects) == own_slats
+
+
+def test_extract_slats_names_earlier_slats_left_outside_its_collection():
+    """The user deleted the slats collection but kept its objects (the
+    Outliner's Delete moves them to the parent): the next Extract made
+    ".001" copies beside them without a word."""
+    from gs_helpers import ReportingStandIn
+
+    web = build(curve=make_curve(), kind="AAG", rows=8, cols=16)
+    assert bpy.ops.gridshell.extract_slats(width=0.05) == {"FINISHED"}
+    coll = bpy.data.collections["Arc Web Slats"]
+    kept = list(coll.objects)
+    for o in kept:
+        bpy.context.scene.collection.objects.link(o)
+    bpy.data.collections.remove(coll)
+    op = ReportingStandIn(every=1, width=0.05, thickness=0.0)
+    assert bpy.types.GRIDSHELL_OT_extract_slats.execute(op, bpy.context) == {"FINISHED"}
+    notes = [m for k, m in op.reports if "left as they are" in m]
+    assert len(notes) == 1 and f"{len(kept)} earlier slat objects" in notes[0]
+    assert all(o.name in bpy.data.objects for o in kept)  # the user's now: not removed
