@@ -34,6 +34,7 @@ from ..solver import guide as GD
 from ..solver import optimize as OPT
 from ..solver.errors import InputError
 from . import checks, readers, runner, webmesh, webstate
+from .props import alignment_differs
 
 #: Seconds between two live re-solves at least (throttle).
 MIN_INTERVAL = 0.25
@@ -148,12 +149,6 @@ def guide_key(obj, scene):
             tuple(tuple(r) for r in obj.matrix_world))
 
 
-def _alignment_changed(obj, gs) -> bool:
-    pg = obj.gridshell
-    return (abs(gs.guide_angle - pg.guide_angle_used) > 1e-6
-            or abs(gs.guide_rotation - pg.guide_rotation_used) > 1e-6)
-
-
 def record_alignment(obj, scene) -> None:
     """Note on the web the scene's Guide Angle and Rotation its guide now follows."""
     gs = scene.gridshell
@@ -176,7 +171,7 @@ def refresh_for_resolve(context, obj, session):
                                     gs.guide_angle, gs.guide_rotation)
     except GuideMissing as exc:
         return f"{exc}: re-solved with the stored guide", False
-    if _alignment_changed(obj, gs):
+    if alignment_differs(obj.gridshell, gs):
         pg = obj.gridshell
         return (f"the guide was aligned with Guide Angle {gs.guide_angle:g}° and Guide Rotation "
                 f"{gs.guide_rotation:g}° (before: {pg.guide_angle_used:g}° and "
@@ -261,7 +256,7 @@ def live_update(scene, view_layer, depsgraph, now: float | None = None, state: L
     switched, state.web = state.web != obj.name, obj.name
     old_key = state.keys.get(obj.name)
     if switched and key[0] != "missing" and (old_key is None or old_key[0] == key[0]) \
-            and _alignment_changed(obj, gs):
+            and alignment_differs(obj.gridshell, gs):
         # another web became active (a click) with the scene's sliders set
         # for the last one: the guide has not changed, so nothing to follow
         # (it was re-solved with the other web's angle); Re-solve or a

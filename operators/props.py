@@ -55,6 +55,14 @@ def _weight_props(prefix_doc=""):
     }
 
 
+def alignment_differs(pg, gs) -> bool:
+    """The scene's Guide Angle or Rotation (``gs``, scene.gridshell) differ
+    from the alignment the web's guide follows (``pg``, obj.gridshell):
+    set for another web, Re-solve would re-align this one."""
+    return (abs(gs.guide_angle - pg.guide_angle_used) > 1e-6
+            or abs(gs.guide_rotation - pg.guide_rotation_used) > 1e-6)
+
+
 def _live_guide_switched(self, context):
     """Switched off, Live Guide drops the follow-up rounds of a web still
     settling: the switch itself sends no depsgraph update, so nothing else

@@ -46,8 +46,9 @@ class GRIDSHELL_PT_design(GridshellPanel, bpy.types.Panel):
             col = box.column(align=True)
             col.prop(gs, "guide_angle")
             col.prop(gs, "guide_rotation")
-            if (abs(gs.guide_angle - pg.guide_angle_used) > 1e-6
-                    or abs(gs.guide_rotation - pg.guide_rotation_used) > 1e-6):
+            from ..operators.props import alignment_differs  # lazily: panels load without the solver
+
+            if alignment_differs(pg, gs):
                 # the sliders are the scene's: set for another web, they are not this one's
                 draw_message(box, f"This web's guide follows {pg.guide_angle_used:g}° and "
                                   f"{pg.guide_rotation_used:g}°: Re-solve aligns it with these",

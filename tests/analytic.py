@@ -305,4 +305,3 @@ def helicoid_agg_normals(m, n, delta=0.05, pitch=1.0, C=0.5):
     """Unit normal (h sin v, -h cos v, u) / sqrt(u² + h²), shape (m, n, 3)."""
     u, v = helicoid_params(m, n, delta, pitch, C)
     return _unit(np.stack([pitch * np.sin(v), -pitch * np.cos(v), u], axis=-1))
-

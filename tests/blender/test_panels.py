@@ -99,3 +99,22 @@ def test_blender_presets_save_and_restore_the_settings():
     assert gs.lambda_fair == pytest.approx(3e-4)
     assert bpy.ops.gridshell.preset_add(name="Tall AAG", remove_name=True) == {"FINISHED"}
     assert not os.path.exists(path)
+
+
+def test_the_design_panel_says_when_the_sliders_are_not_this_webs():
+    """Guide Angle and Rotation are the scene's: set for another web, the
+    panel says which alignment this web's guide follows."""
+    from gs_helpers import GUIDE
+
+    build(curve=make_curve(), guide=make_curve("G", pts=GUIDE), kind="AGG")
+    gs = bpy.context.scene.gridshell
+
+    def hint():
+        return [c for c in draw("GRIDSHELL_PT_design").calls
+                if c[0] == "label" and "guide follows" in c[1]]
+
+    assert hint() == []
+    gs.guide_angle = 15.0
+    (h,) = hint()
+    assert "follows 0° and 0°" in h[1] and h[2] == "INFO"
+    gs.guide_angle = 0.0
