@@ -35,7 +35,7 @@ def import_web(context, filepath, cols=None, kind=None, faces=None, notes=None):
                                "is (no gridshell-web header): choose GGG, AGG or AAG")
     base = os.path.basename(filepath)
     CV.check_web(P, name=f"'{base}'")
-    P, diagonal = DS.orient_web(P, W.check_kind(kind), "auto" if P.shape[0] >= 3 else "main", header)
+    P, diagonal = DS.orient_web(P, W.check_kind(kind), "auto", header)  # a 2-row strip: main
     if diagonal == "mirrored" and notes is not None:
         notes.append(f"Note: W runs on the mirrored diagonal in '{base}': its rows were reversed, "
                      f"so column c of the file is column {P.shape[1] - 1} - c of the web")
