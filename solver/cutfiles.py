@@ -9,15 +9,20 @@ in slats.csv order (V, U, W, by index), rows stacked with a gap of
 max(5 mm, width); each slat's chord runs along +x from x = 0. Coordinates are
 millimetres at true scale: scene units x ``unit_scale`` (metres per unit) x
 1000. Per slat: the closed outline, one mark across the slat at every node
-station (the ruling there) and its id as a label at the start.
+station (the ruling there), its id and length as a label at the start, and
+below the slat, centred under every mark, the node's id as in nodes.csv
+("N12_07": row 12, column 7), so that a workshop can match each mark to its
+crossing slats.
 
 * slats.svg: ``<g class="slat" data-slat=ID data-length-mm=L data-nodes=K>``
-  holding one ``<polygon class="outline">``, K ``<line class="node">`` and one
-  ``<text>``; the root's width/height are in mm and the viewBox in mm (y down).
+  holding one ``<polygon class="outline">``, K ``<line class="node">``, one
+  ``<text class="label">`` and K ``<text class="node-id">`` in mark order;
+  the root's width/height are in mm and the viewBox in mm (y down).
 * slats.dxf: AutoCAD R12 (AC1009) ASCII, y up: per slat a closed POLYLINE
   (layer OUTLINE), a LINE per node mark (layer NODES), a TEXT label (layer
-  LABELS), the three layers defined in its TABLES section. Units:
-  millimetres ($INSUNITS 4, which R12 readers may ignore).
+  LABELS) and a centred TEXT per node id (layer NODE_IDS), the four layers
+  defined in its TABLES section. Units: millimetres ($INSUNITS 4, which R12
+  readers may ignore).
 """
 from __future__ import annotations
 
@@ -117,32 +122,57 @@ def _layout(fab, mm, gap):
     return items, (wmax + gap, y)
 
 
+def node_labels(fab, items, size):
+    """Per layout item, the node ids of its marks (nodes.csv's ids, in mark
+    order) and their anchors (x, y) in mm, y up: centred under each mark,
+    in one row below the slat (``size``: the text height in mm). The gap
+    below a slat is 1.5 gaps minus the slat label above the previous slat,
+    so a row 0.15 gaps below it clears that label."""
+    n = fab.cols
+    ids = {nd.r * n + nd.c: nd.id for nd in fab.nodes}
+    gap = max(5.0, fab.width * fab.unit_scale * 1000.0)
+    out = []
+    for s, O, marks, _label in items:
+        base = O[:, 1].min() - 0.15 * gap - size
+        names = [ids.get(int(s.vertices[p]), "") for p in s.node_pos]
+        out.append([(name, (0.5 * (a[0] + b[0]), base)) for name, (a, b) in zip(names, marks)])
+    return out
+
+
 def slats_svg(fab):
     """slats.svg: the cut sheet laid out as :func:`layout` places it, in mm
     (see the module docstring)."""
     items, (Wd, H) = layout(fab)
     mm = fab.unit_scale * 1000.0
     fs = max(3.0, min(12.0, 0.4 * max(5.0, fab.width * mm)))
+    fn = NODE_ID_SIZE * fs
+    labels = node_labels(fab, items, fn)
     out = ['<?xml version="1.0" encoding="UTF-8"?>',
            f'<svg xmlns="http://www.w3.org/2000/svg" version="1.1" width="{Wd:.3f}mm" height="{H:.3f}mm" '
            f'viewBox="0 0 {Wd:.3f} {H:.3f}">',
            '<style>.outline{fill:none;stroke:#000;stroke-width:0.2}.node{stroke:#d00;stroke-width:0.2}'
-           f'text{{font-family:sans-serif;font-size:{fs:.2f}px}}</style>']
-    for s, O, marks, (lx, ly) in items:
+           f'text{{font-family:sans-serif;font-size:{fs:.2f}px}}'
+           f'.node-id{{font-size:{fn:.2f}px;text-anchor:middle;fill:#d00}}</style>']
+    for (s, O, marks, (lx, ly)), ids in zip(items, labels):
         pts = " ".join(f"{x:.4f},{H - yy:.4f}" for x, yy in O)
         out.append(f'<g class="slat" id="slat-{escape(s.id)}" data-slat="{escape(s.id)}" '
                    f'data-length-mm="{s.length * mm:.6f}" data-nodes="{len(marks)}">')
         out.append(f'<polygon class="outline" points="{pts}"/>')
         for (x1, y1), (x2, y2) in marks:
             out.append(f'<line class="node" x1="{x1:.4f}" y1="{H - y1:.4f}" x2="{x2:.4f}" y2="{H - y2:.4f}"/>')
-        out.append(f'<text x="{lx:.3f}" y="{H - ly:.3f}">{escape(s.id)} {s.length * mm:.1f} mm</text>')
+        out.append(f'<text class="label" x="{lx:.3f}" y="{H - ly:.3f}">{escape(s.id)} '
+                   f'{s.length * mm:.1f} mm</text>')
+        for name, (x, y) in ids:
+            out.append(f'<text class="node-id" x="{x:.3f}" y="{H - y:.3f}">{escape(name)}</text>')
         out.append("</g>")
     out.append("</svg>")
     return "\n".join(out) + "\n"
 
 
-#: slats.dxf's layers and their AutoCAD colour numbers (white, red, green).
-DXF_LAYERS = (("OUTLINE", 7), ("NODES", 1), ("LABELS", 3))
+#: slats.dxf's layers and their AutoCAD colour numbers (white, red, green, red).
+DXF_LAYERS = (("OUTLINE", 7), ("NODES", 1), ("LABELS", 3), ("NODE_IDS", 1))
+#: Height of the node ids relative to the slat labels.
+NODE_ID_SIZE = 0.6
 
 
 def slats_dxf(fab):
@@ -151,6 +181,7 @@ def slats_dxf(fab):
     items, _ = layout(fab)
     mm = fab.unit_scale * 1000.0
     h = max(2.5, min(10.0, 0.4 * max(5.0, fab.width * mm)))
+    labels = node_labels(fab, items, NODE_ID_SIZE * h)
     L = ["0", "SECTION", "2", "HEADER", "9", "$ACADVER", "1", "AC1009", "9", "$INSUNITS", "70", "4",
          "0", "ENDSEC"]
     # the layers the entities use, defined (with the line type they name):
@@ -165,7 +196,7 @@ def slats_dxf(fab):
 
     def f(x):
         return f"{float(x):.6f}"
-    for s, O, marks, (lx, ly) in items:
+    for (s, O, marks, (lx, ly)), ids in zip(items, labels):
         L += ["0", "POLYLINE", "8", "OUTLINE", "66", "1", "10", "0.0", "20", "0.0", "30", "0.0", "70", "1"]
         for x, y in O:
             L += ["0", "VERTEX", "8", "OUTLINE", "10", f(x), "20", f(y), "30", "0.0"]
@@ -173,7 +204,11 @@ def slats_dxf(fab):
         for (x1, y1), (x2, y2) in marks:
             L += ["0", "LINE", "8", "NODES", "10", f(x1), "20", f(y1), "30", "0.0",
                   "11", f(x2), "21", f(y2), "31", "0.0"]
-        L += ["0", "TEXT", "8", "LABELS", "10", f(lx), "20", f(ly), "30", "0.0", "40", f(h), "1", s.id]
+        L += ["0", "TEXT", "8", "LABELS", "10", f(lx), "20", f(ly), "30", "0.0", "40", f(h),
+              "1", f"{s.id} {s.length * mm:.1f} mm"]
+        for name, (x, y) in ids:  # centred on (x, y): 72 = 1 and the alignment point 11/21
+            L += ["0", "TEXT", "8", "NODE_IDS", "10", f(x), "20", f(y), "30", "0.0",
+                  "40", f(NODE_ID_SIZE * h), "1", name, "72", "1", "11", f(x), "21", f(y), "31", "0.0"]
     L += ["0", "ENDSEC", "0", "EOF"]
     return "\n".join(L) + "\n"
 

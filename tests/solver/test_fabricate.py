@@ -287,7 +287,8 @@ def run(*args):
 
 
 def read_dxf(path):
-    """Tiny R12 reader: (group code, value) pairs -> closed polylines, lines, texts."""
+    """Tiny R12 reader: (group code, value) pairs -> closed polylines, lines,
+    texts as (layer, text, (x, y))."""
     tok = Path(path).read_text().splitlines()
     pairs = [(int(tok[i]), tok[i + 1].strip()) for i in range(0, len(tok) - 1, 2)]
     polys, lines, texts, cur = [], [], [], None
@@ -311,7 +312,7 @@ def read_dxf(path):
             elif val == "LINE":
                 lines.append(((float(ent[10][0]), float(ent[20][0])), (float(ent[11][0]), float(ent[21][0]))))
             elif val == "TEXT":
-                texts.append(ent[1][0])
+                texts.append((ent[8][0], ent[1][0], (float(ent[10][0]), float(ent[20][0]))))
             i = j
         else:
             i += 1
@@ -376,8 +377,20 @@ def test_cli_writes_the_five_files(tmp_path):
     # DXF parses with the same counts and lengths
     polys, lines, texts = read_dxf(out / "slats.dxf")
     assert len(polys) == len(rows) and all(p["closed"] for p in polys)
-    assert texts == [x["slat"] for x in rows]
+    assert [t for layer, t, _ in texts if layer == "LABELS"] == [
+        f"{x['slat']} {500 * float(x['length']):.1f} mm" for x in rows]
     assert len(lines) == sum(len(v) for v in per_slat.values())
+    # the node ids under the marks: nodes.csv's, in station order along each slat
+    station = {(nd["node"], sid): float(st) for nd in nodes
+               for sid, st in zip(nd["slats"].split(";"), nd["stations"].split(";"))}
+    in_order = [nid for x in rows
+                for nid in sorted(per_slat.get(x["slat"], []), key=lambda nid: station[(nid, x["slat"])])]
+    dxf_ids = [(t, xy) for layer, t, xy in texts if layer == "NODE_IDS"]
+    assert [t for t, _ in dxf_ids] == in_order
+    # each centred under its mark (the marks in the same order)
+    assert np.allclose([xy[0] for _, xy in dxf_ids], [0.5 * (a[0] + b[0]) for a, b in lines])
+    svg_ids = [t.text for g in groups for t in g.findall("s:text", ns) if t.get("class") == "node-id"]
+    assert svg_ids == in_order
     for p, row in zip(polys, rows):
         P2 = np.array(p["pts"])
         assert len(P2) % 2 == 0
@@ -578,7 +591,7 @@ def test_cli_says_the_shift_is_in_the_node_schedule_only(tmp_path):
 
 
 def test_the_dxf_defines_the_layers_it_uses(tmp_path):
-    """OUTLINE, NODES and LABELS were used without a LAYER table, so readers
+    """OUTLINE, NODES, LABELS (and NODE_IDS) were used without a LAYER table, so readers
     that keep only defined layers listed 0 and Defpoints alone."""
     fab = F.fabricate(an.catenoid_aag(14, 12), "AAG", every=2, width=0.01)
     tok = cutfiles.slats_dxf(fab).splitlines()
@@ -588,5 +601,5 @@ def test_the_dxf_defines_the_layers_it_uses(tmp_path):
     tables = pairs[start:end]
     defined = {nxt[1] for cur, nxt in zip(tables, tables[1:]) if cur == (0, "LAYER")}
     used = {v for c, v in pairs[end:] if c == 8}
-    assert used == {"OUTLINE", "NODES", "LABELS"} and used <= defined
+    assert used == {"OUTLINE", "NODES", "LABELS", "NODE_IDS"} and used <= defined
     assert (2, "CONTINUOUS") in tables  # the line type the layers name
