@@ -106,7 +106,8 @@ def _evaluate_parser(sub):
                    help="row length of web files without a gridshell-web header")
     p.add_argument("--diagonal", choices=DS.CHOICES["diagonal"], default="auto",
                    help="diagonal the constraints are evaluated on: main (r,c)->(r+1,c+1), "
-                        "mirrored (r,c)->(r+1,c-1) or auto (default: the one with the lower E_c)")
+                        "mirrored (r,c)->(r+1,c-1) or auto (default: mirrored only if its E_c is "
+                        "below half the main one's, as design and fabricate decide)")
     p.add_argument("--json", action="store_true", help="print the report as one JSON line")
     return p
 
@@ -274,7 +275,21 @@ def cmd_evaluate(args) -> int:
         # E_c sums over interior vertices: a strip has none, its 0 says nothing
         _stderr(f"note: {args.web} is a 2-row strip: it has no interior vertices, so E_c and the "
                 "angle errors are 0 by construction (fairness and bbd are measured)")
-    ev = evaluate(P, kind, args.diagonal)
+    if args.diagonal == "auto":
+        # mirrored only by the margin design, fabricate and Import Web OBJ use
+        # (design.clearly_mirrored): a flat web was called "mirrored" over a
+        # rounding difference of its two E_c
+        ev = evaluate(P, kind, "auto")
+        if ev.diagonal == "mirrored" and not DS.clearly_mirrored(ev):
+            other = ev.E_c
+            ev = evaluate(P, kind, "main")
+            ev.E_c_other_diagonal = other
+        if ev.diagonal == "mirrored" and header.get("rows") is not None:
+            _stderr(f"note: {args.web}'s header says it is our web, which design --web, fabricate "
+                    "and Import Web OBJ take on the main diagonal, but its W constraints hold on "
+                    "the mirrored one: was it written with its rows reversed?")
+    else:
+        ev = evaluate(P, kind, args.diagonal)
     rep = _jsonable(ev.as_dict())
     if args.json:
         print(json.dumps(rep))

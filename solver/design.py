@@ -401,6 +401,17 @@ MIRROR_MARGIN = 0.5
 MIRROR_FLOOR = 1e-12
 
 
+def clearly_mirrored(ev) -> bool:
+    """Whether an ``evaluate(P, kind, "auto")`` result says W runs on the
+    mirrored diagonal by a clear margin: its E_c below MIRROR_MARGIN times
+    the main one's, and the main one's above MIRROR_FLOOR. On a flat or a
+    developable web both diagonals hold (E_c 7.02e-30 against 7e-30), and
+    the raw lower E_c flipped such a web's columns by rounding."""
+    return (ev.diagonal == "mirrored" and ev.E_c_other_diagonal is not None
+            and ev.E_c < MIRROR_MARGIN * ev.E_c_other_diagonal
+            and ev.E_c_other_diagonal > MIRROR_FLOOR)
+
+
 def orient_web(P, kind: str, diagonal: str = "auto", header=None, warn=None):
     """A web read from a file in the main orientation (W = (r, c) -> (r+1, c+1)),
     which everything downstream assumes.
@@ -423,12 +434,7 @@ def orient_web(P, kind: str, diagonal: str = "auto", header=None, warn=None):
                  "2-row strip; --diagonal mirrored gives the other orientation")
         if P.shape[0] >= 3 and not ours:
             from .energy import evaluate
-            ev = evaluate(P, kind, "auto")
-            # only a clear winner: on a flat or a developable web both hold
-            # (E_c 7.02e-30 against 7e-30), and rounding flipped its columns
-            if (ev.diagonal == "mirrored" and ev.E_c_other_diagonal is not None
-                    and ev.E_c < MIRROR_MARGIN * ev.E_c_other_diagonal
-                    and ev.E_c_other_diagonal > MIRROR_FLOOR):
+            if clearly_mirrored(evaluate(P, kind, "auto")):
                 diag = "mirrored"
             if diag == "mirrored" and warn:
                 warn("note: W runs on the mirrored diagonal (r, c) -> (r+1, c-1) in this web: "

@@ -258,6 +258,8 @@ def test_evaluate_aag_mirrored(tmp_path):
     j = last_json(p.stdout)
     assert j["diagonal"] == "mirrored"
     assert 2.5e-5 <= j["E_c"] <= 1e-4  # the paper's AAG web: about 5e-5
+    # our header says main, which design and fabricate follow: the note says so
+    assert "header says" in p.stderr and "rows reversed" in p.stderr
 
 
 def test_evaluate_without_kind_is_bad_input():
@@ -978,3 +980,27 @@ def test_a_closed_stdout_ends_quietly(tmp_path):
         os.close(w)
     assert p.returncode == 141, p.stderr
     assert p.stderr == ""
+
+
+def test_evaluate_auto_takes_the_diagonal_design_and_fabricate_take(tmp_path):
+    """A flat header-less web satisfies both diagonals to rounding: auto said
+    "mirrored" (the raw lower E_c) where design --web, fabricate and Import
+    Web OBJ take it as main. The paper's AAG web with its rows reversed stays mirrored."""
+    from tests import analytic as an
+
+    flat = tmp_path / "flat.obj"
+    P = an.plane_web(8, 11)
+    flat.write_text("".join(f"v {x!r} {y!r} {z!r}\n" for x, y, z in P.reshape(-1, 3)))
+    p = solver("evaluate", flat, "--cols", 11, "--kind", "GGG", "--json")
+    assert p.returncode == 0, p.stderr
+    j = last_json(p.stdout)
+    assert j["diagonal"] == "main" and j["E_c"] < 1e-20 and j["E_c_other_diagonal"] < 1e-20
+    if not os.path.exists(ref("AGG.obj")):
+        pytest.skip("reference data not present")
+    Q, _ = objio.read_web_obj(ref("AAG.obj"), cols=36)
+    mirrored = tmp_path / "mirrored.obj"
+    mirrored.write_text("".join(f"v {x!r} {y!r} {z!r}\n" for x, y, z in Q[:, ::-1].reshape(-1, 3)))
+    p = solver("evaluate", mirrored, "--cols", 36, "--kind", "AAG", "--json")
+    j = last_json(p.stdout)
+    assert j["diagonal"] == "mirrored" and j["E_c"] < 0.5 * j["E_c_other_diagonal"]
+    assert "header" not in p.stderr  # no header: nothing to contradict
