@@ -75,13 +75,16 @@ class GRIDSHELL_OT_import_web(bpy.types.Operator, ImportHelper):
     def execute(self, context):
         t0 = time.perf_counter()
         notes = []
+        obj = None
         try:
             obj = import_web(context, self.filepath, cols=self.cols or None,
                              kind=None if self.kind == "FILE" else self.kind, notes=notes)
+            webstate.evaluate_and_show(obj, None, time.perf_counter() - t0)
         except Exception as exc:  # noqa: BLE001
+            if obj is not None:  # half made: ours, so it goes (nothing of the user's)
+                webmesh.remove_object(obj)
             self.report({"ERROR"}, error_line(exc))
             return {"CANCELLED"}
-        webstate.evaluate_and_show(obj, None, time.perf_counter() - t0)
         for line in notes:
             self.report({"INFO"}, line)
         self.report({"INFO"}, f"Imported {webstate.summary(obj)} from {self.filepath}")

@@ -21,6 +21,7 @@ import numpy as np
 import bpy
 
 from ..solver import web as W
+from ..solver.errors import InputError
 from . import mesh_user_data as UD
 
 FAMILY_ATTRS = {"V": "gridshell_V", "U": "gridshell_U", "W": "gridshell_W"}
@@ -34,13 +35,33 @@ def face_array(m: int, n: int, faces: str) -> np.ndarray:
     return W.tri_faces(m, n) if faces == "TRIS" else W.quad_faces(m, n)
 
 
+#: The largest coordinate a Blender mesh stores (32-bit floats).
+FLOAT32_MAX = float(np.finfo(np.float32).max)
+
+
+def check_storable(P, what: str = "the web") -> np.ndarray:
+    """``P`` (..., 3) as float32, the type Blender stores vertex coordinates
+    in; InputError if a coordinate is not finite there. The solver accepts
+    coordinates up to 1e50 (``solver.curves.MAX_COORD``), float32 only up to
+    3.4e38: written unchecked, such a web became inf in the scene. Every
+    writer here checks first, before it touches the mesh."""
+    X = np.asarray(P, dtype=np.float64)
+    big = float(np.max(np.abs(X))) if X.size else 0.0
+    if not np.isfinite(big) or big > FLOAT32_MAX:
+        raise InputError(f"{what} has coordinates up to {big:.3g}, beyond the {FLOAT32_MAX:.3g} "
+                         "a Blender mesh stores (32-bit floats): scale the input down")
+    return X.astype(np.float32)
+
+
 def write_mesh(me, verts: np.ndarray, faces: np.ndarray) -> None:
     """Fill the empty mesh ``me`` with vertices (N, 3) and faces (F, k) of one
     size k. Fast path: foreach_set, no Python loops (a 90k-vertex grid in
-    0.07 s, against 0.2-0.3 s for from_pydata)."""
+    0.07 s, against 0.2-0.3 s for from_pydata). InputError (the mesh
+    untouched) if a coordinate does not fit Blender's float32."""
+    co = check_storable(verts, "the mesh")
     faces = np.asarray(faces)
     me.vertices.add(len(verts))
-    me.vertices.foreach_set("co", np.asarray(verts).reshape(-1).astype(np.float32))
+    me.vertices.foreach_set("co", co.reshape(-1))
     me.loops.add(faces.size)
     me.loops.foreach_set("vertex_index", faces.reshape(-1).astype(np.int32))
     me.polygons.add(len(faces))
@@ -54,6 +75,7 @@ def write_geometry(me, P: np.ndarray, faces: str = "TRIS") -> None:
     maps, materials, shading, seams, vertex groups, own attributes) is kept
     (:mod:`mesh_user_data`)."""
     P = np.asarray(P, dtype=np.float64)
+    check_storable(P)  # before the old geometry is cleared
     m, n = P.shape[:2]
     try:
         kept = UD.capture(me, n, faces)
@@ -88,8 +110,9 @@ def write_family_attributes(me, n: int) -> None:
 
 
 def write_coords(me, P: np.ndarray) -> None:
-    """Move the vertices of a mesh that already has the web's topology."""
-    me.vertices.foreach_set("co", np.asarray(P, dtype=np.float32).reshape(-1))
+    """Move the vertices of a mesh that already has the web's topology
+    (InputError, the mesh untouched, if a coordinate does not fit float32)."""
+    me.vertices.foreach_set("co", check_storable(P).reshape(-1))
     me.update()
 
 
@@ -174,6 +197,7 @@ def new_web_object(context, name: str, P: np.ndarray, faces: str):
     coll = getattr(context, "collection", None)
     if coll is None or coll.library is not None or getattr(coll, "override_library", None):
         coll = context.scene.collection  # a linked collection takes no new objects
+    check_storable(P)  # nothing is created for a web Blender cannot store
     me = bpy.data.meshes.new(name)
     write_geometry(me, P, faces)
     obj = bpy.data.objects.new(name, me)

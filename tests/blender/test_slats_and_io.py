@@ -186,6 +186,28 @@ def test_import_missing_file(tmp_path):
     assert datablock_counts() == before
 
 
+def test_a_web_beyond_float32_is_refused_not_written_as_inf(tmp_path):
+    """The solver takes coordinates up to 1e50, a Blender mesh only float32
+    (3.4e38): a 1e39 web was written as inf into the scene, then Import
+    Web OBJ raised a traceback and left the half-made object."""
+    S = solver()
+    P = S.design.run({"kind": "GGG", "curve": np.array(ARC), "cols": 8, "rows": 4})[0].P
+    f = tmp_path / "big.obj"
+    S.objio.write_web_obj(str(f), P * 1e39 / np.abs(P).max(), "GGG")
+    before = datablock_counts()
+    with pytest.raises(RuntimeError, match="32-bit floats"):
+        bpy.ops.gridshell.import_web(filepath=str(f))
+    assert datablock_counts() == before
+    # every writer checks before it touches the mesh
+    web = build(curve=make_curve(), kind="GGG", rows=4, cols=8)
+    co = coords(web)
+    wm = sys.modules[f"{MODULE}.operators.webmesh"]
+    for write in (wm.write_coords, lambda me, Q: wm.write_geometry(me, Q, "TRIS")):
+        with pytest.raises(Exception, match="32-bit floats"):
+            write(web.data, stored_P(web) * 1e39)
+        assert np.array_equal(coords(web), co) and all(np.isfinite(coords(web)).ravel())
+
+
 def test_file_menu_entries():
     import sys
     from gs_helpers import MODULE
