@@ -303,50 +303,120 @@ def slat_spacing(P, lines, trim, every, families):
     return best
 
 
-def _lattice_point(P, r, c):
-    """Bilinear interpolation of the web at fractional (r, c), None outside."""
+#: Lattice lines as a r + b c = idx (V: r = idx, U: c = idx, W: c - r = idx).
+LINE_EQ = {"V": (1.0, 0.0), "U": (0.0, 1.0), "W": (-1.0, 1.0)}
+
+
+def _crossings(f1, i1, f2, i2):
+    """(r, c) arrays where lines f1 = i1 meet lines f2 = i2 (families differ;
+    i1, i2 arrays of the same shape): the 2 x 2 solve in closed form."""
+    (a1, b1), (a2, b2) = LINE_EQ[f1], LINE_EQ[f2]
+    det = a1 * b2 - a2 * b1
+    i1, i2 = np.asarray(i1, float), np.asarray(i2, float)
+    return (i1 * b2 - b1 * i2) / det, (a1 * i2 - a2 * i1) / det
+
+
+def _line_points(P, fam, idx, t):
+    """Points of the lattice line fam = idx at parameters t (k,), bilinearly
+    interpolated in the web, and whether each lies inside it."""
     m, n, _ = P.shape
-    if not (0 <= r <= m - 1 and 0 <= c <= n - 1):
-        return None
-    r0, c0 = min(int(np.floor(r)), m - 2), min(int(np.floor(c)), n - 2)
-    fr, fc = r - r0, c - c0
-    return ((1 - fr) * ((1 - fc) * P[r0, c0] + fc * P[r0, c0 + 1])
-            + fr * ((1 - fc) * P[r0 + 1, c0] + fc * P[r0 + 1, c0 + 1]))
+    t = np.asarray(t, float)
+    r, c = (np.full_like(t, idx), t) if fam == "V" else (t, np.full_like(t, idx)) if fam == "U" \
+        else (t, t + idx)
+    ok = (r >= 0) & (r <= m - 1) & (c >= 0) & (c <= n - 1)
+    rr, cc = np.clip(r, 0, m - 1), np.clip(c, 0, n - 1)
+    r0 = np.minimum(np.floor(rr).astype(int), m - 2)
+    c0 = np.minimum(np.floor(cc).astype(int), n - 2)
+    fr, fc = (rr - r0)[:, None], (cc - c0)[:, None]
+    X = ((1 - fr) * ((1 - fc) * P[r0, c0] + fc * P[r0, c0 + 1])
+         + fr * ((1 - fc) * P[r0 + 1, c0] + fc * P[r0 + 1, c0 + 1]))
+    return X, ok
 
 
-def _line_rc(fam, idx, tau):
-    """Lattice point (r, c) of line ``fam`` with index idx at parameter tau
-    (V: c = tau, U and W: r = tau)."""
-    if fam == "V":
-        return idx, tau
-    if fam == "U":
-        return tau, idx
-    return tau, tau + idx
+def _shifted_line_stations(P, fam, idx, tau_start, tau):
+    """Signed arc lengths along the lattice line fam = idx from tau_start to
+    every tau (k,): the polyline through the line's points at tau_start, the
+    integer parameters strictly between and tau (NaN where one of them lies
+    outside the web)."""
+    tau = np.asarray(tau, float)
+    lo, hi = np.minimum(tau, tau_start), np.maximum(tau, tau_start)
+    t0 = np.floor(lo.min())
+    ints = np.arange(t0, np.ceil(hi.max()) + 1)
+    Xi, oki = _line_points(P, fam, idx, ints)
+    C = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(Xi, axis=0), axis=1))]
+    bad = np.r_[0, np.cumsum(~oki)]  # invalid integer points before each
+    Xs, oks = _line_points(P, fam, idx, np.r_[tau_start])
+    Xt, okt = _line_points(P, fam, idx, tau)
+    Xlo = np.where((tau < tau_start)[:, None], Xt, Xs)
+    Xhi = np.where((tau < tau_start)[:, None], Xs, Xt)
+    a = (np.floor(lo) + 1 - t0).astype(int)  # first integer strictly above lo
+    b = (np.ceil(hi) - 1 - t0).astype(int)  # last one strictly below hi
+    some = a <= b
+    aa, bb = np.where(some, a, 0), np.where(some, b, 0)
+    inner = (np.linalg.norm(Xlo - Xi[aa], axis=1) + C[bb] - C[aa]
+             + np.linalg.norm(Xi[bb] - Xhi, axis=1))
+    s = np.where(some, inner, np.linalg.norm(Xhi - Xlo, axis=1))
+    ok = okt & oks[0] & np.where(some, bad[bb + 1] - bad[aa] == 0, True)
+    return np.where(ok, np.where(tau >= tau_start, s, -s), np.nan)
 
 
-def _tau(fam, r, c):
+def _tau_of(fam, r, c):
     return c if fam == "V" else r
 
 
-def _crossing(f1, i1, f2, i2):
-    """(r, c) where line f1 = i1 meets line f2 = i2 (families differ)."""
-    eq = {"V": (1.0, 0.0), "U": (0.0, 1.0), "W": (-1.0, 1.0)}  # a r + b c = idx
-    A = np.array([eq[f1], eq[f2]])
-    r, c = np.linalg.solve(A, [i1, i2])
-    return float(r), float(c)
+def _nodes(P, N, flat):
+    """The nodes (vertices on two or more slats, in vertex order) with their
+    slats in V, W, U order, stations and sector angles, and every slat's
+    ``node_pos``. P (m, n, 3); N (m n, 3) unit normals; flat: the slats.
+    Vectorized over the slats' vertices (a Python loop per node took 1.1 s
+    of a 100 x 100 web's 1.7 s)."""
+    n = P.shape[1]
+    X = P.reshape(-1, 3)
+    rank = {f: i for i, f in enumerate(CYCLIC)}
+    v = np.concatenate([np.asarray(s.vertices, int) for s in flat])
+    j = np.concatenate([np.full(len(s.vertices), k) for k, s in enumerate(flat)])
+    p = np.concatenate([np.arange(len(s.vertices)) for s in flat])
+    fam = np.concatenate([np.full(len(s.vertices), rank[s.family]) for s in flat])
+    station = np.concatenate([np.asarray(s.stations, float) for s in flat])
+    # the slat's chord through its neighbours (one-sided at its ends)
+    t = np.concatenate([X[np.asarray(s.vertices)[np.minimum(np.arange(len(s.vertices)) + 1,
+                                                             len(s.vertices) - 1)]]
+                        - X[np.asarray(s.vertices)[np.maximum(np.arange(len(s.vertices)) - 1, 0)]]
+                        for s in flat])
+    o = np.lexsort((fam, v))  # by vertex, then V, W, U
+    v, j, p, station, t = v[o], j[o], p[o], station[o], t[o]
+    start = np.flatnonzero(np.r_[True, v[1:] != v[:-1]])
+    count = np.diff(np.r_[start, v.size])
+    keep = np.repeat(count >= 2, count)
+    v, j, p, station, t = v[keep], j[keep], p[keep], station[keep], t[keep]
+    start = np.flatnonzero(np.r_[True, v[1:] != v[:-1]]) if v.size else np.zeros(0, int)
+    count = np.diff(np.r_[start, v.size])
+    nv = N[v]
+    t = t - np.einsum("ij,ij->i", t, nv)[:, None] * nv
+    t /= np.linalg.norm(t, axis=1)[:, None]
+
+    def ang(a, b):
+        return np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", a, b), -1.0, 1.0)))
+    d0, d1 = t[start], t[start + 1]
+    three = count == 3
+    d2 = t[np.where(three, start + 2, start + 1)]
+    angles = np.stack([ang(d0, d1), ang(d1, d2), ang(d2, -d0)], axis=1)
+    ids = [s.id for s in flat]
+    nodes = []
+    for a, (st, cnt) in enumerate(zip(start.tolist(), count.tolist())):
+        r, c = divmod(int(v[st]), n)
+        e = slice(st, st + cnt)
+        nodes.append(Node(f"N{r:02d}_{c:02d}", r, c, [ids[k] for k in j[e].tolist()],
+                          station[e].tolist(), angles[a].tolist() if cnt == 3 else [float(angles[a, 0])]))
+    o = np.lexsort((p, j))  # each slat's node positions, increasing
+    bounds = np.searchsorted(j[o], np.arange(len(flat) + 1))
+    for k, s in enumerate(flat):
+        s.node_pos = p[o][bounds[k]:bounds[k + 1]].astype(int)
+    return nodes
 
 
-def _shifted_line_station(P, fam, idx, tau_start, tau):
-    """Arc length along the (interpolated) lattice line fam = idx from
-    tau_start to tau (either direction; sign follows tau - tau_start)."""
-    lo, hi = sorted((tau_start, tau))
-    ts = np.r_[lo, np.arange(np.floor(lo) + 1, np.ceil(hi)), hi] if hi > lo else np.array([lo])
-    pts = [_lattice_point(P, *_line_rc(fam, idx, t)) for t in ts]
-    if any(p is None for p in pts):
-        return None
-    pts = np.array(pts)
-    s = float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum()) if len(pts) > 1 else 0.0
-    return s if tau >= tau_start else -s
+def _fmt_station(x):
+    return "" if np.isnan(x) else f"{x:.9g}"
 
 
 @dataclass
@@ -561,38 +631,7 @@ def fabricate(P, kind, every=1, trim=None, width=None, thickness=None, material=
                 fs.stress_MPa, fs.passed = sig, bool(sig <= allow)
             flat.append(fs)
 
-    # nodes: vertices on >= 2 slats
-    owners = {}
-    for j, s in enumerate(flat):
-        for p, v in enumerate(s.vertices.tolist()):
-            owners.setdefault(v, []).append((j, p))
-    node_v = sorted(v for v, o in owners.items() if len(o) >= 2)
-    pos = {j: [] for j in range(len(flat))}
-    order = {f: i for i, f in enumerate(CYCLIC)}
-    nodes = []
-    for v in node_v:
-        r, c = divmod(v, n)
-        own = sorted(owners[v], key=lambda jp: order[flat[jp[0]].family])
-        for j, p in own:
-            pos[j].append(p)
-        nv = N[v]
-        dirs = []
-        for j, p in own:
-            s = flat[j]
-            X = P.reshape(-1, 3)[s.vertices]
-            t = X[min(p + 1, len(X) - 1)] - X[max(p - 1, 0)]
-            t = t - np.dot(t, nv) * nv
-            dirs.append(t / np.linalg.norm(t))
-        def ang(a, b):
-            return float(np.degrees(np.arccos(np.clip(np.dot(a, b), -1.0, 1.0))))
-        if len(dirs) == 3:
-            angles = [ang(dirs[0], dirs[1]), ang(dirs[1], dirs[2]), ang(dirs[2], -dirs[0])]
-        else:
-            angles = [ang(dirs[0], dirs[1])]
-        nodes.append(Node(f"N{r:02d}_{c:02d}", r, c, [flat[j].id for j, _ in own],
-                          [float(flat[j].stations[p]) for j, p in own], angles))
-    for j, s in enumerate(flat):
-        s.node_pos = np.array(sorted(pos[j]), int)
+    nodes = _nodes(P, N, flat)
 
     if shift is not None:
         _shift_stations(P, flat, nodes, shift, k)
@@ -610,32 +649,66 @@ def fabricate(P, kind, every=1, trim=None, width=None, thickness=None, material=
 
 
 def _shift_stations(P, flat, nodes, S, k):
-    """Fill Node.shifted (see the module docstring)."""
-    by_id = {s.id: s for s in flat}
+    """Fill Node.shifted (see the module docstring). Vectorized per slat and
+    per shifted line (a Python loop per node over its crossings took 22 s
+    for a 100 x 100 web; now 0.2 s): the crossings come in closed form, the
+    unshifted slats' stations from one ``np.interp`` per slat, the shifted
+    copies' from one cumulative arc length per line."""
+    n = P.shape[1]
     half = k / 2.0
-    for nd in nodes:
-        fams = [by_id[i].family for i in nd.slats]
-        if S not in fams:
-            nd.shifted = ["" for _ in nd.slats]
+    j_of = {s.id: j for j, s in enumerate(flat)}
+    fam = [s.family for s in flat]
+    # per node, the slat of the shifted family (-1: none) and the others
+    out = [None] * len(nodes)
+    q_slat, q_node, q_pos, q_S = [], [], [], []  # unshifted slat meets shifted copy
+    for a, nd in enumerate(nodes):
+        js = [j_of[i] for i in nd.slats]
+        fs = [fam[j] for j in js]
+        if S not in fs:
+            nd.shifted = ["" for _ in js]
             continue
-        sl_S = by_id[nd.slats[fams.index(S)]]
-        j2 = sl_S.index + half
-        tau0_S = _tau(S, *divmod(int(sl_S.vertices[0]), P.shape[1]))
-        out = []
-        for sid, f in zip(nd.slats, fams):
-            s = by_id[sid]
-            if f != S:
-                r, c = _crossing(f, s.index, S, j2)
-                taus = np.array([_tau(f, *divmod(int(v), P.shape[1])) for v in s.vertices], float)
-                t = _tau(f, r, c)
-                out.append(f"{float(np.interp(t, taus, s.stations)):.9g}" if taus[0] <= t <= taus[-1] else "")
-            else:
-                vals = []
-                for sid2, f2 in zip(nd.slats, fams):
-                    if f2 == S:
-                        continue
-                    r, c = _crossing(S, j2, f2, by_id[sid2].index)
-                    st = _shifted_line_station(P, S, j2, tau0_S, _tau(S, r, c))
-                    vals.append("" if st is None else f"{st:.9g}")
-                out.append("/".join(vals))
-        nd.shifted = out
+        jS = js[fs.index(S)]
+        out[a] = [""] * len(js)
+        for p, j in enumerate(js):
+            if j != jS:
+                q_slat.append(j), q_node.append(a), q_pos.append(p), q_S.append(jS)
+    q_slat, q_node, q_pos, q_S = (np.array(x, int) for x in (q_slat, q_node, q_pos, q_S))
+    if q_slat.size:
+        idx_f = np.array([flat[j].index for j in q_slat], float)
+        j2 = np.array([flat[j].index for j in q_S], float) + half
+        famq = np.array([fam[j] for j in q_slat])
+        tq = np.empty(q_slat.size)  # parameter of the crossing along the unshifted slat
+        uq = np.empty(q_slat.size)  # and along the shifted copy
+        for f in set(famq.tolist()):
+            sel = famq == f
+            r, c = _crossings(f, idx_f[sel], S, j2[sel])
+            tq[sel], uq[sel] = _tau_of(f, r, c), _tau_of(S, r, c)
+        st_f = np.full(q_slat.size, np.nan)
+        st_S = np.full(q_slat.size, np.nan)
+        order = np.argsort(q_slat, kind="stable")
+        bounds = np.flatnonzero(np.diff(q_slat[order])) + 1
+        for grp in np.split(order, bounds):
+            s = flat[q_slat[grp[0]]]
+            r, c = np.divmod(np.asarray(s.vertices, int), n)
+            taus = np.asarray(_tau_of(s.family, r, c), float)
+            t = tq[grp]
+            inside = (taus[0] <= t) & (t <= taus[-1])
+            st_f[grp] = np.where(inside, np.interp(t, taus, s.stations), np.nan)
+        order = np.argsort(q_S, kind="stable")
+        bounds = np.flatnonzero(np.diff(q_S[order])) + 1
+        for grp in np.split(order, bounds):
+            s = flat[q_S[grp[0]]]
+            tau0 = _tau_of(S, *divmod(int(s.vertices[0]), n))
+            st_S[grp] = _shifted_line_stations(P, S, s.index + half, tau0, uq[grp])
+        for e in range(q_slat.size):
+            out[q_node[e]][q_pos[e]] = _fmt_station(st_f[e])
+        shifted = {}
+        for e in range(q_slat.size):
+            shifted.setdefault(q_node[e], []).append(_fmt_station(st_S[e]))
+        for a, vals in shifted.items():
+            nd = nodes[a]
+            pS = [fam[j_of[i]] for i in nd.slats].index(S)
+            out[a][pS] = "/".join(vals)
+    for a, nd in enumerate(nodes):
+        if out[a] is not None:
+            nd.shifted = out[a]

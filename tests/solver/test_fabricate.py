@@ -603,3 +603,17 @@ def test_the_dxf_defines_the_layers_it_uses(tmp_path):
     used = {v for c, v in pairs[end:] if c == 8}
     assert used == {"OUTLINE", "NODES", "LABELS", "NODE_IDS"} and used <= defined
     assert (2, "CONTINUOUS") in tables  # the line type the layers name
+
+
+def test_the_node_schedule_is_vectorized():
+    """The half-spacing shift walked every node's shifted line point by point
+    in Python (22 s for a 100 x 100 web; 1200-1500 Python lines per node),
+    and the nodes were built one by one (1.1 s of that web's 1.7 s). Now the
+    lines per node are the output's own bookkeeping (counted, not timed)."""
+    from tests.vectorized import python_lines
+    P = an.cylinder_ggg(40, 40)
+    fab = F.fabricate(P, "GGG", every=1, width=0.002, check=False)
+    N = F.SL.inner_normals(P, "GGG", None).reshape(-1, 3)
+    k = len(fab.nodes)
+    assert python_lines(lambda: F._shift_stations(P, fab.slats, fab.nodes, "U", 1)) < 150 * k
+    assert python_lines(lambda: F._nodes(P, N, fab.slats)) < 40 * k
