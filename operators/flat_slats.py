@@ -30,6 +30,7 @@ import numpy as np
 import bpy
 
 from ..solver import cutfiles
+from ..solver import fabricate as FB
 from ..solver import web as W
 from . import fabrication_common as FC
 from . import webmesh
@@ -64,7 +65,7 @@ def family_arrays(items, scale, E_allow=None, thickness=None):
         flag[s.node_pos] = True
         node.append(np.repeat(flag, 2))
         if E_allow is not None:
-            sig = E_allow[0] * 1e3 * np.abs(s.bending) * thickness / 2.0
+            sig = FB.bending_stress(s.bending, E_allow[0], thickness)  # the CSV's formula
             stress.append(np.repeat(sig, 2))
         off += 2 * k
     return (np.concatenate(verts), np.concatenate(faces), np.concatenate(slat_of),

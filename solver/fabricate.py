@@ -231,6 +231,13 @@ class Node:
     shifted: list = field(default_factory=list)
 
 
+def bending_stress(curvature, E_GPa: float, thickness: float) -> np.ndarray:
+    """Bending stress in MPa, E kappa t / 2, per entry of ``curvature`` (1 /
+    scene unit, any shape), for Young's modulus ``E_GPa`` and ``thickness``
+    in scene units (the units cancel: GPa x 1e3 = MPa)."""
+    return E_GPa * 1e3 * np.abs(np.asarray(curvature, float)) * thickness / 2.0
+
+
 def parse_material(spec):
     """``"E_GPa,sigma_MPa"`` (or a 2-sequence) -> (E_GPa, sigma_MPa), both > 0;
     None / "" -> None. InputError for anything else."""
@@ -627,7 +634,7 @@ def fabricate(P, kind, every=1, trim=None, width=None, thickness=None, material=
                           float(st[-1]), float(width), dev, dev / width, bend, tw)
             if mat is not None:
                 E, allow = mat
-                sig = float(E * 1e3 * np.abs(bend).max() * thickness / 2.0)
+                sig = float(bending_stress(bend, E, thickness).max())
                 fs.stress_MPa, fs.passed = sig, bool(sig <= allow)
             flat.append(fs)
 
