@@ -37,7 +37,7 @@ def family_mesh(name, slats):
 
 
 class GRIDSHELL_OT_extract_slats(bpy.types.Operator):
-    """Make slats from the active web's inner polylines: tangent slats for geodesic, normal lamellas for asymptotic families"""
+    """Make slats from the active web's inner polylines: tangent slats for geodesic, upright slats standing normal to the surface for asymptotic families"""
 
     bl_idname = "gridshell.extract_slats"
     bl_label = "Extract Slats"

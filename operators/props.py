@@ -138,7 +138,7 @@ class GridshellWeb(bpy.types.PropertyGroup):
     rows: IntProperty(name="Rows", default=0, min=0)
     cols: IntProperty(name="Columns", default=0, min=0)
     faces: EnumProperty(name="Faces", items=FACE_ITEMS, default="TRIS")
-    source: StringProperty(name="Source", description="Name of the object the web was built from")
+    source: StringProperty(name="Source", description="Name of the object or file the web was built from")
     design: StringProperty(name="Design", description="The design (JSON, command-line keys)")
     # the guide curve object itself: a pointer follows renames, a name could
     # pick up an unrelated curve given the old name
@@ -180,9 +180,9 @@ class GridshellWeb(bpy.types.PropertyGroup):
     warning: StringProperty(name="Warning", description="The web's warnings, one per line (input, growth "
                                        "stopped, self-intersections, precision, guide)")
     # what the panel's buttons pass to the operators (kept with the web)
-    add_rows: IntProperty(name="Rows", default=1, min=1, soft_max=100,
+    add_rows: IntProperty(name="Add Rows", default=1, min=1, soft_max=100,
                           description="Rows Propagate adds")
-    add_iterations: IntProperty(name="Iterations", default=20, min=1, soft_max=1000,
+    add_iterations: IntProperty(name="Optimize Iterations", default=20, min=1, soft_max=1000,
                                 description="Iterations Optimize runs")
     slat_every: IntProperty(name="Every", default=1, min=1, soft_max=10,
                             description="Keep every k-th polyline of each family as a slat")

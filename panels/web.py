@@ -80,10 +80,10 @@ class GRIDSHELL_PT_web(GridshellPanel, bpy.types.Panel):
         col.prop(pg, "lambda_guide")
 
         row = layout.row(align=True)
-        row.prop(pg, "add_rows", text="Rows")
+        row.prop(pg, "add_rows", text="Add Rows")
         row.operator("gridshell.propagate", icon="ADD").rows = pg.add_rows
         row = layout.row(align=True)
-        row.prop(pg, "add_iterations", text="Iterations")
+        row.prop(pg, "add_iterations", text="Optimize Iterations")
         row.operator("gridshell.optimize", icon="PLAY").iterations = pg.add_iterations
         row = layout.row(align=True)
         row.operator("gridshell.resolve", icon="FILE_REFRESH")

@@ -43,7 +43,7 @@ def _design_parser(sub):
     src.add_argument("--strip", help="first strip (2-row web OBJ)")
     src.add_argument("--web", help="existing web (web OBJ) to grow or optimize")
     A("--curve2", help="second curve V_1 (with --curve; paper Fig. 21)")
-    A("--cols", type=int, help="resample curves to N points; row length of header-less web files")
+    A("--cols", type=int, metavar="N", help="resample curves to N points; row length of header-less web files")
     A("--diagonal", choices=DS.CHOICES["diagonal"],
       help="diagonals of --strip/--web input: main (r,c)->(r+1,c+1) or mirrored "
            "(r,c)->(r+1,c-1); auto (default) tests webs of 3+ rows, takes main for strips")
@@ -54,9 +54,9 @@ def _design_parser(sub):
     A("--iterations", type=int,
       help=f"solver iterations per optimization round (default {DS.DEFAULTS['iterations']}; "
            "0: propagate only)")
-    A("--tolerance", type=float,
+    A("--tolerance", type=float, metavar="X",
       help=f"stop when E_c <= X (default {DS.DEFAULTS['tolerance']:g}; 0: run every iteration)")
-    A("--optimize-every", type=int, help="optimize after every K new rows (default 1)")
+    A("--optimize-every", type=int, metavar="K", help="optimize after every K new rows (default 1)")
     A("--sweeps", type=int,
       help=f"adjustment sweeps per new row, AGG and AAG (default {DS.DEFAULTS['sweeps']})")
     A("--lambda-fair", type=float,
@@ -88,7 +88,7 @@ def _design_parser(sub):
       help="step rule: auto (default: damped Gauss-Newton while growing, Levenberg-Marquardt "
            "to polish), or gn or lm for every round")
     A("--config", help="JSON design file (keys: long flag names; flags override it)")
-    A("--out", help="output web OBJ")
+    A("--out", metavar="WEB.obj", help="output web OBJ (required)")
     A("--report", help="output report JSON")
     A("--quiet", action="store_const", const=True, default=None,
       help="no progress lines (warnings still go to stderr)")

@@ -4,10 +4,11 @@ Drag Web Vertex tool, with no ``bpy``.
 A drag is one press-move-release cycle on a web (:class:`Drag`):
 
 * at press, a :class:`solver.optimize.Solver` is built once for the web's
-  current state with the dragged vertex as a point target (E_target) and is
-  kept alive; every mouse move replaces the target (``set_targets``, no new
-  pattern) and runs ``iterations`` (3) warm-started damped Gauss-Newton steps
-  (rule 'gn') on the *current* state, so a move costs only the iterations;
+  current state with the dragged vertex as a point target (E_ver, paper
+  Eq. 24) and is kept alive; every mouse move replaces the target
+  (``set_targets``, no new pattern) and runs ``iterations`` (3) warm-started
+  damped Gauss-Newton steps (rule 'gn') on the *current* state, so a move
+  costs only the iterations;
 * pinned vertices are held exactly (their step is eliminated from the normal
   equations), the dragged vertex is pulled with weight λ_target;
 * a dragged or pinned vertex inside the approximated rows wins over the
@@ -498,7 +499,12 @@ def pick_vertex(P, persp_matrix, region_size, mouse, radius: float | None = None
     """Index of the web vertex nearest to the mouse (region pixels) on screen,
     among vertices in front of the viewer; ties go to the one nearer the
     viewer. ``radius``: ignore vertices farther than this many pixels.
-    Returns None if no vertex qualifies."""
+    Returns None if no vertex qualifies.
+
+    P: (m, n, 3) or (N, 3) mesh coordinates; ``persp_matrix``: the 4x4
+    matrix taking them to clip space (``rv3d.perspective_matrix @
+    obj.matrix_world``); ``region_size`` (width, height) and ``mouse`` (x, y)
+    in pixels. The index is flat, r n + c."""
     xy, wc = project(np.asarray(P, float).reshape(-1, 3), persp_matrix, region_size)
     mx, my = (float(v) for v in mouse)
     d = np.hypot(xy[:, 0] - mx, xy[:, 1] - my)

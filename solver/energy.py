@@ -215,7 +215,10 @@ def init_aux(X, lay: Layout) -> np.ndarray:
     """Auxiliaries from the geometry: n = unit(c_V x c_U); each b_F the unit
     vector most nearly orthogonal to e-, e+ and n (smallest eigenvector of
     e- e-^T + e+ e+^T + n n^T), which is well defined also on straight
-    polylines, where the cross product of the edges is not."""
+    polylines, where the cross product of the edges is not.
+
+    X: (N, 3) positions, N = m n; returns (K, lay.n_aux) unit vectors
+    [n, b_F per geodesic family F], one row per interior vertex (lay.S)."""
     E = edge_units(X, lay)
     nv, _ = _unit(np.cross(E["cV"][0], E["cU"][0]))
     blocks = [nv]

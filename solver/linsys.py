@@ -767,6 +767,10 @@ def make_system(m: int, n: int, pairs, backend: str = "auto"):
     ``"ndsuperlu"`` (:class:`NDSuperLUSystem`), or ``"auto"``
     (:func:`auto_backend`: compact banded for narrow webs, multifrontal for
     wide ones; SuperLU if the pattern reaches beyond the 2-ring of the grid).
+
+    pairs: ``(a, b)``, two int arrays of the same length of flat vertex ids
+    (i = r n + c) coupled in the normal equations, as :func:`stencil_pairs`
+    returns them.
     """
     if backend == "auto":
         backend = auto_backend(m, n)

@@ -70,7 +70,10 @@ def _strip_flipped(nf, Q):
 
 
 def flipped_faces(P):
-    """Sorted 0-based quad indices with a flipped or degenerate triangle."""
+    """Sorted 0-based quad indices with a flipped or degenerate triangle.
+
+    P: (m, n, 3) vertex positions (any unit); returns an int array (k,) of
+    quad indices q = r (n-1) + c."""
     P = np.asarray(P, float)
     m, n, _ = P.shape
     T = W.tri_faces(m, n)
@@ -325,7 +328,10 @@ def self_intersections(P):
 
 
 def check_web(P):
-    """{"flipped_faces": [quad, ...], "self_intersections": [[quad, quad], ...]}."""
+    """{"flipped_faces": [quad, ...], "self_intersections": [[quad, quad], ...]}.
+
+    P: (m, n, 3) vertex positions (any unit); quads are 0-based indices
+    q = r (n-1) + c, as plain lists (JSON-ready)."""
     return {"flipped_faces": flipped_faces(P).tolist(),
             "self_intersections": self_intersections(P).tolist()}
 

@@ -1,5 +1,6 @@
 """Global optimization of a web: E = E_c + λ_fair E_fair + λ_appro E_appro
-+ λ_guide E_guide + λ_target E_target (paper Eq. 11 and 19).
++ λ_guide E_guide + λ_target E_ver (paper Eq. 11 and 19; E_ver, the point
+targets such as dragged vertices, from Eq. 24).
 
 Variables are the positions of all vertices and the auxiliaries (normal and
 binormals, :mod:`solver.energy`) of the interior vertices. The auxiliaries of
@@ -92,7 +93,8 @@ def scatter_matrix(idx: np.ndarray, size: int):
 
 @dataclass
 class Weights:
-    """User-facing weights (paper Eq. 11, 19), in the paper's convention."""
+    """User-facing weights (paper Eq. 11, 19; ``target`` weighs E_ver, Eq. 24), in the
+    paper's convention."""
 
     fair: float = 1e-4
     appro: float = 1.0
@@ -351,7 +353,10 @@ class Solver:
     def set_targets(self, ids, positions):
         """Replace the point targets (dragged or pinned vertices; input units)
         and keep the current state, auxiliaries, pattern and damping: what a
-        drag tool calls on every mouse move before a few warm-started steps."""
+        drag tool calls on every mouse move before a few warm-started steps.
+
+        ids: (k,) flat vertex ids (i = r n + c); positions: (k, 3) in input
+        units."""
         pb = self.problem
         ids = np.asarray(ids, int).ravel()
         pos = np.asarray(positions, float).reshape(-1, 3)

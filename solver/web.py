@@ -122,6 +122,8 @@ def reference_length(curve: np.ndarray) -> float:
 
 
 def bbd(P: np.ndarray) -> float:
-    """Diagonal of the axis-aligned bounding box of the vertices."""
+    """Diagonal of the axis-aligned bounding box of the vertices.
+
+    P: (m, n, 3) or (N, 3) positions; the result is in their unit."""
     X = np.asarray(P, float).reshape(-1, 3)
     return float(np.linalg.norm(X.max(axis=0) - X.min(axis=0)))
