@@ -7,8 +7,6 @@ problem; the panel only draws them. Build Web refuses such input anyway.
 """
 from __future__ import annotations
 
-import numpy as np
-
 from ..solver import curves as CV
 from ..solver.errors import InputError
 from . import readers
@@ -53,33 +51,13 @@ def input_warnings(context) -> tuple:
     return _cache["value"]
 
 
-#: A guide binormal further than this from the surface's tangent plane is
-#: reported (paper Fig. 19: the guide then fights the web).
-GUIDE_MAX_DEG = 45.0
-
-
 def guide_warning(P, kind, guide) -> str:
     """Warning when the guide's binormals are far from tangent to the web
-    (paper Fig. 19), else "". Adapter over solver functions: the normals are
-    those of the inner column next to the guided one (boundary vertices carry
-    no normal), the binormals those of the guide at its points nearest to
-    the column's vertices."""
-    from ..solver import slats as SL
+    (paper Fig. 19, :func:`solver.guide.binormal_angle`), else ""."""
+    from ..solver import guide as GD
 
-    if guide is None or P.shape[0] < 4 or P.shape[1] < 4:
-        return ""
-    G = np.asarray(guide.points, float)
-    if len(G) < 3:
-        return ""
-    col = int(guide.column)
-    inner = 1 if col == 0 else P.shape[1] - 2
-    N = SL.inner_normals(P, kind)[1:-1, inner]
-    B = CV.binormals(G)
-    X = P[1:-1, col]
-    nearest = np.argmin(np.linalg.norm(X[:, None, :] - G[None, :, :], axis=2), axis=1)
-    s = np.abs(np.einsum("ij,ij->i", N, B[nearest]))
-    worst = float(np.degrees(np.arcsin(np.clip(s, 0, 1))).max())
-    if worst > GUIDE_MAX_DEG:
+    worst = GD.binormal_angle(P, kind, guide)
+    if worst is not None and worst > GD.GUIDE_MAX_DEG:
         return (f"guide binormals are up to {worst:.0f}° off the surface's tangent plane "
                 f"(paper Fig. 19): the guide and the web disagree; align the guide")
     return ""

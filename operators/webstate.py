@@ -33,6 +33,7 @@ from .. import solver as S
 from ..solver import design as DS
 from ..solver import meshcheck as MC
 from ..solver import optimize as OPT
+from ..solver import web as W
 from ..solver.errors import InputError
 from . import webmesh
 from .props import DEFAULT_WEIGHTS
@@ -259,24 +260,6 @@ def _check_no_shape_keys(obj) -> None:
                          "Keys) to work on it")
 
 
-def similarity(X, Y):
-    """The orthogonal map R (a rotation, or a reflection: a mirrored web is
-    as much a web), scale s and translation t that best map points X (N, 3)
-    onto Y (least squares, orthogonal Procrustes), and the largest distance
-    left: (s, R, t, residual). For a flat web both a rotation and a
-    reflection fit; either serves, since the web's conditions are dot
-    products, which both keep."""
-    mx, my = X.mean(axis=0), Y.mean(axis=0)
-    A, B = X - mx, Y - my
-    U, S, Vt = np.linalg.svd(A.T @ B)
-    R = Vt.T @ U.T
-    var = float((A * A).sum())
-    s = float(S.sum() / var) if var > 0 else 1.0
-    t = my - s * (R @ mx)
-    res = float(np.linalg.norm(Y - (s * X @ R.T + t), axis=1).max())
-    return s, R, t, res
-
-
 #: Stored position arrays (x3 flat) that move with the web when it is moved
 #: as a whole; the auxiliaries are unit vectors, they only turn.
 _POSITION_KEYS = ("P", "appro_pos", "reset_P", "reset_appro_pos", "guide_points")
@@ -299,7 +282,7 @@ def follow_whole_moves(obj, co=None) -> bool:
     co = webmesh.read_coords(obj.data) if co is None else co
     if co.shape != P.shape or np.array_equal(P.astype(np.float32), co.astype(np.float32)):
         return False
-    s, R, t, res = similarity(P, co)
+    s, R, t, res = W.similarity(P, co)
     size = float(np.linalg.norm(co.max(axis=0) - co.min(axis=0)))
     # float32 rounding of the moved mesh only: a larger tolerance took a small
     # genuine edit of one vertex (1e-5 of the web) for part of a whole move

@@ -103,3 +103,38 @@ def attach_guide(G, V0, tol: float = 1e-6):
     reverse = leans_in if end == 0 else not leans_in
     at_first_after = (end == 0) != reverse
     return reverse, (0 if at_first_after else len(V0) - 1)
+
+
+#: A guide binormal further than this from the web's tangent plane is worth a
+#: warning (paper Fig. 19: such a guide fights the web).
+GUIDE_MAX_DEG = 45.0
+
+
+def binormal_angle(P, kind: str, guide) -> float | None:
+    """How far the guide's binormals lie off the web's tangent plane along
+    the guided column (paper Fig. 19), in degrees: the largest over the
+    column's inner vertices of asin |n . b|, with n the web's normal at the
+    inner column next to the guided one (boundary vertices carry none) and b
+    the guide polyline's binormal at its point nearest to the vertex.
+
+    P: (m, n, 3) web; guide: an ``optimize.Guide`` (``points`` (G, 3),
+    ``column``). None when it cannot be told: no guide, a web under 4 x 4,
+    a guide of fewer than 3 points. The AGG condition wants it small; above
+    :data:`GUIDE_MAX_DEG` the guide and the web disagree."""
+    from . import curves as CV
+    from . import slats as SL
+
+    P = np.asarray(P, float)
+    if guide is None or P.shape[0] < 4 or P.shape[1] < 4:
+        return None
+    G = np.asarray(guide.points, float)
+    if len(G) < 3:
+        return None
+    col = int(guide.column)
+    inner = 1 if col == 0 else P.shape[1] - 2
+    N = SL.inner_normals(P, kind)[1:-1, inner]
+    B = CV.binormals(G)
+    X = P[1:-1, col]
+    nearest = np.argmin(np.linalg.norm(X[:, None, :] - G[None, :, :], axis=2), axis=1)
+    s = np.abs(np.einsum("ij,ij->i", N, B[nearest]))
+    return float(np.degrees(np.arcsin(np.clip(s, 0, 1))).max())

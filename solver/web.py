@@ -127,3 +127,23 @@ def bbd(P: np.ndarray) -> float:
     P: (m, n, 3) or (N, 3) positions; the result is in their unit."""
     X = np.asarray(P, float).reshape(-1, 3)
     return float(np.linalg.norm(X.max(axis=0) - X.min(axis=0)))
+
+
+def similarity(X, Y):
+    """The orthogonal map R (3, 3) (a rotation, or a reflection: a mirrored
+    web is as much a web), scale s and translation t (3,) that best map
+    points X (N, 3) onto Y (N, 3) in least squares (orthogonal Procrustes,
+    Y ~ s X R^T + t), and the largest distance left, in Y's unit:
+    (s, R, t, residual). For a flat web both a rotation and a reflection
+    fit; either serves, since the web's conditions are dot products, which
+    both keep."""
+    X, Y = np.asarray(X, float), np.asarray(Y, float)
+    mx, my = X.mean(axis=0), Y.mean(axis=0)
+    A, B = X - mx, Y - my
+    U, S, Vt = np.linalg.svd(A.T @ B)
+    R = Vt.T @ U.T
+    var = float((A * A).sum())
+    s = float(S.sum() / var) if var > 0 else 1.0
+    t = my - s * (R @ mx)
+    res = float(np.linalg.norm(Y - (s * X @ R.T + t), axis=1).max())
+    return s, R, t, res

@@ -457,7 +457,7 @@ def test_moves_of_flat_and_mirrored_webs_are_followed_and_tiny_edits_are_edits()
     for k in range(20):
         Q, _ = np.linalg.qr(rng.standard_normal((3, 3)))
         Y = 1.7 * X @ Q.T + rng.standard_normal(3) * 100
-        s, R, t, res = mod.similarity(X, Y)
+        s, R, t, res = solver().web.similarity(X, Y)
         assert res < 1e-9 and s == pytest.approx(1.7)
     web = build(curve=make_curve(), kind="GGG")
     P0 = stored_P(web).reshape(-1, 3)
