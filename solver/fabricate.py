@@ -385,11 +385,18 @@ def _nodes(P, N, flat):
     p = np.concatenate([np.arange(len(s.vertices)) for s in flat])
     fam = np.concatenate([np.full(len(s.vertices), rank[s.family]) for s in flat])
     station = np.concatenate([np.asarray(s.stations, float) for s in flat])
-    # the slat's chord through its neighbours (one-sided at its ends)
-    t = np.concatenate([X[np.asarray(s.vertices)[np.minimum(np.arange(len(s.vertices)) + 1,
-                                                             len(s.vertices) - 1)]]
-                        - X[np.asarray(s.vertices)[np.maximum(np.arange(len(s.vertices)) - 1, 0)]]
-                        for s in flat])
+    # the family's chord through the vertex's two web neighbours: a slat's
+    # own ends would give one-sided tangents (up to 2 degrees off the central
+    # ones at the end nodes), but the web polyline goes on past them (slats
+    # run on inner vertices); one-sided only where the web ends too
+    step = {"V": (0, 1), "U": (1, 0), "W": (1, 1)}
+    m = P.shape[0]
+    dr = np.concatenate([np.full(len(s.vertices), step[s.family][0]) for s in flat])
+    dc = np.concatenate([np.full(len(s.vertices), step[s.family][1]) for s in flat])
+    r, c = np.divmod(v, n)
+    fwd = (r + dr <= m - 1) & (c + dc <= n - 1)
+    bwd = (r - dr >= 0) & (c - dc >= 0)
+    t = X[np.where(fwd, v + dr * n + dc, v)] - X[np.where(bwd, v - dr * n - dc, v)]
     o = np.lexsort((fam, v))  # by vertex, then V, W, U
     v, j, p, station, t = v[o], j[o], p[o], station[o], t[o]
     start = np.flatnonzero(np.r_[True, v[1:] != v[:-1]])

@@ -617,3 +617,18 @@ def test_the_node_schedule_is_vectorized():
     k = len(fab.nodes)
     assert python_lines(lambda: F._shift_stations(P, fab.slats, fab.nodes, "U", 1)) < 150 * k
     assert python_lines(lambda: F._nodes(P, N, fab.slats)) < 40 * k
+
+
+def test_a_nodes_angles_do_not_depend_on_where_its_slats_end():
+    """The crossing angles at a node are the web's: a slat ending there (a
+    trim's bound) took a one-sided tangent (0.31 degrees off on the
+    catenoid's asymptotic slats, up to 2 on others). The web polyline goes on
+    past a slat's end, so its central chord is used everywhere."""
+    P = an.catenoid_aag(20, 23)
+    full = {nd.id: nd.angles for nd in F.fabricate(P, "AAG", every=1, width=0.002, check=False).nodes}
+    fab = F.fabricate(P, "AAG", every=1, width=0.002, check=False, trim="V:4:15,U:4:18")
+    ends = {int(v) for s in fab.slats for v in (s.vertices[0], s.vertices[-1])}
+    at_end = [nd for nd in fab.nodes if nd.r * P.shape[1] + nd.c in ends and len(nd.angles) == 3]
+    assert len(at_end) > 10
+    for nd in at_end:
+        assert nd.angles == pytest.approx(full[nd.id], abs=1e-9)
