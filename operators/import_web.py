@@ -31,9 +31,18 @@ def import_web(context, filepath, cols=None, kind=None, faces=None, notes=None):
     P, header = objio.read_web_obj(filepath, cols=cols, kind=kind)
     kind = header["kind"] or kind
     if kind is None:
+        why = ("no gridshell-web header" if header.get("rows") is None
+               else "its gridshell-web header names no kind=")
         raise InputError(f"'{os.path.basename(filepath)}' does not say which kind of web it "
-                               "is (no gridshell-web header): choose GGG, AGG or AAG")
+                         f"is ({why}): choose GGG, AGG or AAG as Type")
     base = os.path.basename(filepath)
+    m, n = P.shape[:2]
+    if m < 2 or n < 4:  # named in the dialog's terms, not as an array shape
+        said = (f"its header says {m} × {n}" if header.get("rows") is not None
+                else f"Columns {n} makes it {m} × {n}")
+        raise InputError(f"'{base}': {said} (rows × columns), but a web or strip has at least 2 "
+                         "rows of 4 vertices" + ("" if header.get("rows") is not None
+                                                 else ": check Columns, the length of one row"))
     CV.check_web(P, name=f"'{base}'")
     P, diagonal = DS.orient_web(P, W.check_kind(kind), "auto", header)  # a 2-row strip: main
     if diagonal == "mirrored" and notes is not None:

@@ -149,7 +149,7 @@ def cmd_fabricate(args) -> int:
     P, header = objio.read_web_obj(args.web, cols=args.cols, kind=args.kind)
     kind = args.kind or header.get("kind")
     if not kind:
-        raise InputError(f"{args.web} has no gridshell-web header: give --kind GGG, AGG or AAG")
+        raise InputError(objio.missing_kind(args.web, header))
     # the slats follow W = (r, c) -> (r+1, c+1): a web on the mirrored
     # diagonal (the paper's AGG.obj) gave W slats along the wrong diagonal
     CV.check_web(P, name=f"web file {args.web!r}")
@@ -265,7 +265,7 @@ def cmd_evaluate(args) -> int:
     P, header = objio.read_web_obj(args.web, cols=args.cols, kind=args.kind)
     kind = args.kind or header.get("kind")
     if not kind:
-        raise InputError(f"{args.web} has no gridshell-web header: give --kind GGG, AGG or AAG")
+        raise InputError(objio.missing_kind(args.web, header))
     m, n = P.shape[:2]
     if m < 2 or n < 4:
         raise InputError(f"{args.web} is a {m} x {n} web: a web or strip has at least 2 rows of "

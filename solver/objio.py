@@ -188,11 +188,13 @@ def read_web_obj(path, cols=None, kind=None):
             raise InputError(
                 f"web file {os.fspath(path)!r} holds {_article(header['kind'])} {header['kind']} web "
                 f"(header) but kind {kind} "
-                f"was asked for: drop --kind or give --kind {header['kind']}")
+                f"was asked for: drop --kind or give --kind {header['kind']} (Type: From File or "
+                f"{header['kind']} in Blender's Import Web OBJ)")
         if cols is not None and _check_cols(cols) != header["cols"]:
             raise InputError(
                 f"cols={cols} contradicts the header of {os.fspath(path)!r} (cols={header['cols']}): "
-                f"drop --cols for files with a gridshell-web header")
+                f"drop --cols (Columns 0 in Blender's Import Web OBJ) for files with a "
+                f"gridshell-web header")
         m, n = header["rows"], header["cols"]
         if m * n != k:
             raise InputError(
@@ -210,10 +212,20 @@ def read_web_obj(path, cols=None, kind=None):
         n = _check_cols(cols)
         if k % n:
             raise InputError(
-                f"web has {k} vertices, not rows × cols with cols={n}: check --cols for {os.fspath(path)!r}")
+                f"web has {k} vertices, not rows × cols with cols={n}: check --cols (Columns) "
+                f"for {os.fspath(path)!r}")
         m = k // n
         out = {"kind": kind, "rows": None, "cols": None}
     return X.reshape(m, n, 3), out
+
+
+def missing_kind(path, header) -> str:
+    """The message for a web file whose kind is given neither by its header
+    nor by the caller (header: :func:`read_web_obj`'s, None without ours)."""
+    how = "give --kind GGG, AGG or AAG (Type in Blender's Import Web OBJ)"
+    if header is None or header.get("rows") is None:
+        return f"{os.fspath(path)!r} has no gridshell-web header: {how}"
+    return f"the gridshell-web header of {os.fspath(path)!r} names no kind=: {how}"
 
 
 def read_web_header(path):

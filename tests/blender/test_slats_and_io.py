@@ -179,6 +179,29 @@ def test_import_headerless_file_needs_cols_and_kind(tmp_path):
     assert np.array_equal(stored_P(bpy.context.active_object), P)
 
 
+def test_import_messages_speak_the_dialogs_terms(tmp_path):
+    """Import Web OBJ's errors named command-line flags only (--kind,
+    --cols), an array shape ("got shape (180, 2, 3)") and said "no header"
+    for a header that names no kind."""
+    S = solver()
+    P = S.design.run({"kind": "GGG", "curve": np.array(ARC), "cols": 12, "rows": 4})[0].P
+    ours = tmp_path / "ours.obj"
+    S.objio.write_web_obj(str(ours), P, "GGG")
+    plain = tmp_path / "plain.obj"
+    plain.write_text("".join(f"v {x!r} {y!r} {z!r}\n" for x, y, z in P.reshape(-1, 3).tolist()))
+    nokind = tmp_path / "nokind.obj"
+    nokind.write_text("# gridshell-web rows=4 cols=12\n" + plain.read_text())
+    before = datablock_counts()
+    for kw, words in ((dict(filepath=str(ours), kind="AAG"), "Type: From File"),
+                      (dict(filepath=str(ours), cols=6), "Columns 0"),
+                      (dict(filepath=str(plain), cols=2, kind="GGG"), "check Columns"),
+                      (dict(filepath=str(nokind)), "names no kind=")):
+        with pytest.raises(RuntimeError, match=words) as exc:
+            bpy.ops.gridshell.import_web(**kw)
+        assert "shape (" not in str(exc.value)
+    assert datablock_counts() == before
+
+
 def test_import_missing_file(tmp_path):
     before = datablock_counts()
     with pytest.raises(RuntimeError, match="not found"):

@@ -1004,3 +1004,16 @@ def test_evaluate_auto_takes_the_diagonal_design_and_fabricate_take(tmp_path):
     j = last_json(p.stdout)
     assert j["diagonal"] == "mirrored" and j["E_c"] < 0.5 * j["E_c_other_diagonal"]
     assert "header" not in p.stderr  # no header: nothing to contradict
+
+
+def test_a_header_without_kind_is_not_called_missing(tmp_path):
+    P, _ = objio.read_web_obj(ref("GGG.obj"), cols=36) if os.path.exists(ref("GGG.obj")) else (None, None)
+    if P is None:
+        pytest.skip("reference data not present")
+    f = tmp_path / "nokind.obj"
+    f.write_text("# gridshell-web rows=42 cols=36\n"
+                 + "".join(f"v {x!r} {y!r} {z!r}\n" for x, y, z in P.reshape(-1, 3)))
+    for cmd in (["evaluate", f], ["fabricate", f, "--out", tmp_path / "o"]):
+        p = solver(*cmd)
+        assert_bad_input(p)
+        assert "names no kind=" in p.stderr and "no gridshell-web header" not in p.stderr
