@@ -250,10 +250,12 @@ def cmd_design(args) -> int:
 
     session, report = DS.run(d, log, warn=warn)
     report = _jsonable(report)
-    text = json.dumps(report, indent=1) if d["report"] else None
-    objio.write_web_obj(d["out"], session.P, session.kind)
-    if text is not None:
-        objio.atomic_write(d["report"], text)
+    # both files or neither: a web without the report that says how it was
+    # made (or a report beside an older web) would mislead
+    files = [(d["out"], objio.web_obj_text(session.P, session.kind))]
+    if d["report"]:
+        files.append((d["report"], json.dumps(report, indent=1)))
+    objio.atomic_write_all(files)
     if print_json:
         print(json.dumps(report))
     return 0

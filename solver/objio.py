@@ -301,27 +301,49 @@ def atomic_write(path, text):
     directory and ``os.replace``, so readers never see a partial file and
     errors leave none. The file gets the usual mode (0666 less the umask).
     InputError (one line) on failure."""
-    p = os.fspath(path)
-    d = os.path.dirname(os.path.abspath(p))
-    if not os.path.isdir(d):
-        raise InputError(f"cannot write {p!r}: directory {d!r} does not exist")
-    fd, tmp = None, None
+    atomic_write_all([(path, text)])
+
+
+def atomic_write_all(items):
+    """Write several files, ``items`` a list of ``(path, text)``, as
+    :func:`atomic_write` does, together: every temporary file is written
+    and synced before the first one replaces its target, so a failure while
+    writing (disk full, a target that is a directory) leaves every target as
+    it was (only a failing rename within one directory, after that, could
+    leave some replaced). InputError (one line, naming the path) on failure."""
+    tmps = []  # (tmp, target) written so far; each removed unless replaced
     try:
-        fd, tmp = _create_temp(d, os.path.basename(p))
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
-            fd = None  # now owned by fh
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, p)
-        tmp = None
-    except OSError as exc:
-        raise InputError(f"cannot write {p!r}: {exc.strerror or exc}") from None
+        for path, text in items:
+            p = os.fspath(path)
+            d = os.path.dirname(os.path.abspath(p))
+            if not os.path.isdir(d):
+                raise InputError(f"cannot write {p!r}: directory {d!r} does not exist")
+            if os.path.isdir(p):
+                raise InputError(f"cannot write {p!r}: it is a directory; give a file name in it")
+            fd = None
+            try:
+                fd, tmp = _create_temp(d, os.path.basename(p))
+                tmps.append([tmp, p])
+                with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
+                    fd = None  # now owned by fh
+                    fh.write(text)
+                    fh.flush()
+                    os.fsync(fh.fileno())
+            except OSError as exc:
+                raise InputError(f"cannot write {p!r}: {exc.strerror or exc}") from None
+            finally:
+                if fd is not None:
+                    os.close(fd)
+        for entry in tmps:
+            try:
+                os.replace(entry[0], entry[1])
+            except OSError as exc:
+                raise InputError(f"cannot write {entry[1]!r}: {exc.strerror or exc}") from None
+            entry[0] = None
     finally:
-        if fd is not None:
-            os.close(fd)
-        if tmp is not None and os.path.exists(tmp):
-            os.unlink(tmp)
+        for tmp, _ in tmps:
+            if tmp is not None and os.path.exists(tmp):
+                os.unlink(tmp)
 
 
 def _v_lines(X):
@@ -330,12 +352,18 @@ def _v_lines(X):
 
 
 def write_web_obj(path, P, kind):
-    """Write web ``P`` (shape (m, n, 3)) of ``kind`` to ``path`` as a web OBJ.
+    """Write web ``P`` (shape (m, n, 3)) of ``kind`` to ``path`` as a web OBJ
+    (the text of :func:`web_obj_text`); the write is atomic."""
+    atomic_write(path, web_obj_text(P, kind))
+
+
+def web_obj_text(P, kind):
+    """The web OBJ text of web ``P`` (shape (m, n, 3)) of ``kind``.
 
     First line ``# gridshell-web kind=K rows=m cols=n``, then the m*n ``v`` lines
     in vertex-index order with full precision, then the (m-1)(n-1) 1-based quads
     ``(rn+c, rn+c+1, (r+1)n+c+1, (r+1)n+c)``. Refuses NaN/inf (InputError naming
-    the vertex) and writes nothing in that case; the write is atomic.
+    the vertex).
     """
     try:
         kind = check_kind(kind)
@@ -345,9 +373,8 @@ def write_web_obj(path, P, kind):
                       "web", "(rows, cols, 3)")
     m, n = P.shape[:2]
     q = (quad_faces(m, n) + 1).reshape(-1).tolist() if m >= 2 and n >= 2 else []
-    text = (f"{HEADER_TAG} kind={kind} rows={m} cols={n}\n" + _v_lines(P)
+    return (f"{HEADER_TAG} kind={kind} rows={m} cols={n}\n" + _v_lines(P)
             + ("f %d %d %d %d\n" * (len(q) // 4)) % tuple(q))
-    atomic_write(path, text)
 
 
 def write_curve_obj(path, X):

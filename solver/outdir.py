@@ -38,6 +38,12 @@ def write(path: str, texts: dict) -> str:
     absolute directory. On failure nothing is left behind (a directory this
     call created is removed again) and InputError names the problem."""
     out = check(path)
+    # a folder where a file goes would fail its move half-way through, with
+    # the files before it already replaced
+    for name in texts:
+        if os.path.isdir(os.path.join(out, name)):
+            raise InputError(f"cannot write {name!r} into {path!r}: a folder of that name is there; "
+                             "rename or remove it, or choose another directory")
     created = not os.path.exists(out)
     tmp = None
     try:

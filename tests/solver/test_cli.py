@@ -485,6 +485,37 @@ def test_outputs_must_not_overwrite_inputs(tmp_path):
     assert objio.read_web_obj(W)[0].shape == (5, 36, 3)
 
 
+def test_design_writes_web_and_report_together(tmp_path, monkeypatch, capsys):
+    """The web was written before the report: a report that could not be
+    written (here its path became a folder during the run) left a new web
+    beside an old report, with exit 1. Now neither is replaced."""
+    from solver import cli, design
+    out, rep = tmp_path / "W.obj", tmp_path / "R.json"
+    out.write_text("old web\n")
+    real_run = design.run
+
+    def run_then_block(*a, **k):
+        result = real_run(*a, **k)
+        rep.mkdir()  # the user made a folder of that name meanwhile
+        return result
+    monkeypatch.setattr(design, "run", run_then_block)
+    assert cli.main([str(a) for a in quick("--out", out, "--report", rep, "--quiet")]) == cli.EXIT_BAD_INPUT
+    assert "R.json" in capsys.readouterr().err
+    assert out.read_text() == "old web\n"
+    assert sorted(os.listdir(tmp_path)) == ["R.json", "W.obj"]  # no temporary file left
+
+
+def test_atomic_write_all_replaces_nothing_when_one_file_fails(tmp_path):
+    a, b = tmp_path / "a.txt", tmp_path / "b"
+    a.write_text("old\n")
+    b.mkdir()
+    with pytest.raises(InputError, match="it is a directory"):
+        objio.atomic_write_all([(a, "new\n"), (b, "x\n")])
+    assert a.read_text() == "old\n" and sorted(os.listdir(tmp_path)) == ["a.txt", "b"]
+    objio.atomic_write_all([(a, "new\n"), (tmp_path / "c.txt", "c\n")])
+    assert a.read_text() == "new\n" and (tmp_path / "c.txt").read_text() == "c\n"
+
+
 def test_report_has_the_usual_file_mode(tmp_path):
     import stat
     out, rep = tmp_path / "W.obj", tmp_path / "R.json"

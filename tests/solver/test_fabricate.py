@@ -479,6 +479,21 @@ def test_outdir_writes_all_or_nothing(tmp_path):
         outdir.check(str(tmp_path / "no" / "such"))
 
 
+def test_outdir_refuses_a_folder_where_a_file_goes(tmp_path):
+    """A folder named like one of the files failed its move half-way: the
+    files before it were already replaced, with an OS message naming no file."""
+    from solver import outdir
+    from solver.errors import InputError
+    out = tmp_path / "cut"
+    out.mkdir()
+    (out / "a.txt").write_text("old\n")
+    (out / "b.txt").mkdir()
+    with pytest.raises(InputError, match="cannot write 'b.txt' into .*a folder of that name"):
+        outdir.write(str(out), {"a.txt": "new\n", "b.txt": "2\n"})
+    assert (out / "a.txt").read_text() == "old\n"
+    assert sorted(os.listdir(out)) == ["a.txt", "b.txt"]  # no temporary folder left
+
+
 def test_trim_beyond_the_web_is_refused_with_the_valid_range(tmp_path):
     """V:2:300 on a web of 40 inner rows was taken as V:2:40 without a word."""
     P = an.cylinder_ggg(12, 14)
