@@ -186,6 +186,9 @@ def summary_line(fab) -> str:
         parts.append(f"shift {fab.shift} in nodes.csv only: the cut sheets keep the unshifted node marks")
     if ch.get("loose_slats"):
         parts.append(f"loose (fewer than 2 nodes): {' '.join(ch['loose_slats'])}")
+    scale = fab.unit_scale_warning()
+    if scale:  # the report is a WARNING then: say why (report_level)
+        parts.append(scale + " (Scene Properties > Units > Unit Scale)")
     return "; ".join(parts)
 
 

@@ -477,14 +477,23 @@ class Fabrication:
             out.append(f"warning: {len(ids)} {'slat has' if one else 'slats have'} fewer than 2 "
                        f"nodes ({shown}): nothing holds {'it' if one else 'them'} to the grid at two "
                        f"points; leave {'it' if one else 'them'} out or change --every or --trim")
-        if self.slats:
-            # a wrong unit scale makes cut sheets of dust or of kilometres
-            lo = min(s.length for s in self.slats) * self.unit_scale
-            hi = max(s.length for s in self.slats) * self.unit_scale
-            if lo < SHORTEST_SLAT_M or hi > LONGEST_SLAT_M:
-                out.append(f"warning: slats from {lo * 1e3:.3g} mm to {hi * 1e3:.3g} mm long at "
-                           f"{self.unit_scale:g} m per unit: check the unit scale")
+        scale = self.unit_scale_warning()
+        if scale:
+            out.append("warning: " + scale)
         return out
+
+    def unit_scale_warning(self) -> str:
+        """The slat length range when it suggests a wrong unit scale (a slat
+        shorter than SHORTEST_SLAT_M or longer than LONGEST_SLAT_M), else ""."""
+        if not self.slats:
+            return ""
+        # a wrong unit scale makes cut sheets of dust or of kilometres
+        lo = min(s.length for s in self.slats) * self.unit_scale
+        hi = max(s.length for s in self.slats) * self.unit_scale
+        if lo >= SHORTEST_SLAT_M and hi <= LONGEST_SLAT_M:
+            return ""
+        return (f"slats from {lo * 1e3:.3g} mm to {hi * 1e3:.3g} mm long at "
+                f"{self.unit_scale:g} m per unit: check the unit scale")
 
     def report(self):
         """The report.json dictionary."""

@@ -363,6 +363,17 @@ def test_offending_faces_are_selected_and_reported(tmp_path):
         assert "pairs of slats collide" in "\n".join(draw("GRIDSHELL_PT_fabrication").texts())
 
 
+def test_a_warning_report_says_why(tmp_path, capfd):
+    """An implausible unit scale made Export Fabrication's report a WARNING
+    whose line named no problem (the unit-scale check was left out of it)."""
+    web_of("GGG")
+    bpy.context.scene.unit_settings.scale_length = 0.001  # a 3 m web taken as 3 mm
+    capfd.readouterr()
+    assert bpy.ops.gridshell.export_fabrication(directory=str(tmp_path / "out")) == {"FINISHED"}
+    line = next(l for l in capfd.readouterr().out.splitlines() if "fabrication files" in l)
+    assert line.startswith("Warning:") and "check the unit scale" in line and "Unit Scale" in line, line
+
+
 def draw(name, context=None):
     layout = RecordingLayout()
     getattr(bpy.types, name).draw(types.SimpleNamespace(layout=layout), context or bpy.context)
