@@ -550,7 +550,10 @@ class Solver:
         try:
             dp, da, gp, ga = self._solve_step(mu_p, mu_a)
         except np.linalg.LinAlgError as exc:
-            raise _Breakdown(f"linear solve failed ({exc})") from exc
+            # LAPACK's own words ("the 628-th leading minor ...") tell a user
+            # nothing; the cause is the web or the weights
+            raise _Breakdown("the linear system became singular: a degenerate web (coinciding "
+                             "vertices) or extreme λ weights") from exc
         if scale != 1.0:
             dp *= scale
             da *= scale

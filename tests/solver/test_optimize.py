@@ -478,6 +478,21 @@ def test_breakdown_safety_vertex_on_its_neighbour(rule):
     check_no_nan(res)
 
 
+def test_a_singular_solve_is_explained_not_quoted_from_lapack(monkeypatch):
+    """The GN rule's breakdown message quoted LAPACK ('628-th leading minor
+    of the array is not positive definite'), which tells a user nothing."""
+    P = an.cylinder_ggg(7, 8, h=0.1)
+    s = OPT.Solver(problem(P), P, rule="gn")
+
+    def singular(*a, **k):
+        raise np.linalg.LinAlgError("628-th leading minor of the array is not positive definite")
+    monkeypatch.setattr(s, "_solve_step", singular)
+    res = s.run(iterations=3, tolerance=0)
+    assert res.status == "breakdown" and "leading minor" not in res.message
+    assert res.message.startswith("the linear system became singular") and "λ weights" in res.message
+    assert np.allclose(res.web, P, rtol=0, atol=1e-12)  # the best state: where it started
+
+
 def test_angle_energy_baseline_lowers_E_angle_and_keeps_exact_webs():
     """Sauer's E_angle (Eq. 23): no auxiliaries; exact on the cylinder web,
     and a perturbed web is driven back towards equal opposite angles."""
