@@ -41,8 +41,13 @@ def _as_curve(X, name="curve", min_points=1):
     if X.ndim != 2 or X.shape[1] != 3:
         raise InputError(f"{name} has shape {X.shape}: a curve is a (points, 3) array")
     if len(X) < min_points:
-        raise InputError(f"{name} has only {len(X)} points: give at least {min_points}")
+        raise InputError(f"{name} has {points_text(len(X))}: give at least {min_points}")
     return X
+
+
+def points_text(k: int) -> str:
+    """'no points', 'only 1 point', 'only 3 points'."""
+    return "no points" if k == 0 else f"only {k} point{'' if k == 1 else 's'}"
 
 
 def _unit(v, axis=-1):
@@ -246,7 +251,7 @@ def check_magnitude(X, name="curve"):
 
 
 def check_curve(X, name="curve", min_points=4, cyclic=False, straight_tol=1e-6, turn_back=True,
-                straight_why="a web needs a curved first curve"):
+                straight_why="a web needs a curved first curve", fewer_hint=""):
     """Validate a designer curve (k, 3); return it as a float64 array.
 
     InputError (one line, naming the point) for: a wrong shape; NaN or inf;
@@ -259,6 +264,8 @@ def check_curve(X, name="curve", min_points=4, cyclic=False, straight_tol=1e-6, 
     size of one line). ``turn_back=False`` skips the turn-back test: for a
     dense curve that is resampled before use, where one jittered point may
     step back without the resampled curve doing so (the caller checks that).
+    ``fewer_hint`` ends the too-few-points message (how the caller's user
+    can get more points).
     """
     X = _as_curve(X, name)
     bad = ~np.isfinite(X).all(axis=1)
@@ -266,8 +273,7 @@ def check_curve(X, name="curve", min_points=4, cyclic=False, straight_tol=1e-6, 
         raise InputError(f"{name} has a NaN or infinite coordinate at point {int(np.argmax(bad))}: fix the curve")
     k = len(X)
     if k < min_points:
-        raise InputError(f"{name} has only {k} points: give at least {min_points} (or have it "
-                         "resampled: --cols N on the command line)")
+        raise InputError(f"{name} has {points_text(k)}: give at least {min_points}{fewer_hint}")
     check_magnitude(X, name)
     size = _size(X)
     if cyclic:

@@ -169,6 +169,8 @@ def normalize(design: dict) -> dict:
     """Design with every key present, dashes in keys, values checked.
     Raises InputError naming a bad key or value (:func:`check_types` for
     the types). Without a kind, a --web or --strip file's header gives it."""
+    if design is not None and not isinstance(design, dict):
+        raise InputError(f"a design is a dict of option names and values, not {type(design).__name__}")
     out = dict(DEFAULTS)
     for k, v in (design or {}).items():
         key = k.replace("_", "-")
@@ -204,7 +206,7 @@ def normalize(design: dict) -> dict:
         if out[key] is not None:
             out[key] = _whole(key, out[key])
             if out[key] < 0:
-                raise InputError(f"{key} must not be negative ({out[key]})")
+                raise InputError(f"--{key} must not be negative, not {out[key]:g}")
     if out["optimize-every"] < 1:
         raise InputError(f"optimize-every must be at least 1, not {out['optimize-every']} "
                          "(it optimizes after every K new rows; --iterations 0 propagates only)")
@@ -213,9 +215,9 @@ def normalize(design: dict) -> dict:
             out[key] = _number(key, out[key])
     for key in ("lambda-fair", "lambda-appro", "lambda-guide", "tolerance"):
         if out[key] is not None and out[key] < 0:
-            raise InputError(f"{key} must not be negative ({out[key]})")
+            raise InputError(f"--{key} must not be negative, not {out[key]:g}")
     if out["cols"] is not None and out["cols"] < 4:
-        raise InputError(f"cols must be at least 4, not {out['cols']}")
+        raise InputError(f"--cols must be at least 4, not {out['cols']}")
     if len(sources) != 1:
         raise InputError("give exactly one input: --curve F.obj, --strip F.obj or --web F.obj")
     if out["curve2"] is not None and out["curve"] is None:
@@ -341,7 +343,8 @@ def _read_curve(path, cols, name):
     X = _load_curve(path)
     # the turn-back test applies to the curve the web is built on: after
     # resampling; which also makes a bent 3-point polyline enough
-    CV.check_curve(X, name=name, turn_back=not cols, min_points=3 if cols else 4)
+    CV.check_curve(X, name=name, turn_back=not cols, min_points=3 if cols else 4,
+                   fewer_hint="" if cols else " (or have it resampled: --cols N)")
     if cols:
         X = CV.resample(X, cols)
         CV.check_curve(X, name=name)
@@ -580,6 +583,8 @@ def run(design: dict, log=None, warn=None):
     s, info = build_session(d, log, held.append if warn else None)
     m0 = s.shape[0]
     if d["rows"] < m0:
+        if d["curve"] is not None:  # the input is one curve: "already has" would puzzle
+            raise InputError(f"--rows must be at least 2 (the first strip, V_0 and V_1), not {d['rows']}")
         raise InputError(f"--rows {d['rows']} is fewer than the {m0} rows the input already has")
     if warn:
         for line in ignored_options(d) + held:

@@ -545,6 +545,19 @@ def _check_trim_in_web(trim, m, n):
                              f"give {f} bounds within {a}..{b}")
 
 
+def _positive(value, what: str, must: str = "a positive number") -> float:
+    """``value`` as a finite positive float; InputError naming ``what``
+    otherwise (also for a string or None from a calling program, which
+    np.isfinite met with a TypeError)."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        v = float("nan")
+    if not (np.isfinite(v) and v > 0):
+        raise InputError(f"{what} must be {must}, not {value!r}")
+    return v
+
+
 def fabricate(P, kind, every=1, trim=None, width=None, thickness=None, material=None,
               unit_scale=1.0, normals=None, shift=None, r0=None, c0=None, check=True,
               name="the web", diagonal="main"):
@@ -582,10 +595,7 @@ def fabricate(P, kind, every=1, trim=None, width=None, thickness=None, material=
     from . import meshcheck
     from .curves import check_web
 
-    try:
-        kind = W.check_kind(kind)
-    except ValueError as exc:
-        raise InputError(str(exc)) from None
+    kind = W.check_kind(kind)
     P = np.asarray(P, float)
     if P.ndim != 3 or P.shape[2] != 3:
         raise InputError(f"a web has shape (rows, cols, 3), not {P.shape}")
@@ -602,8 +612,7 @@ def fabricate(P, kind, every=1, trim=None, width=None, thickness=None, material=
         ok = False
     if not ok:
         raise InputError(f"--every must be a whole number of at least 1, not {every!r}")
-    if not (np.isfinite(unit_scale) and unit_scale > 0):
-        raise InputError(f"unit scale must be a positive number of metres per unit, not {unit_scale!r}")
+    unit_scale = _positive(unit_scale, "unit scale", "a positive number of metres per unit")
     trim = SL.parse_trim(trim)
     _check_trim_in_web(trim, m, n)
     mat = parse_material(material)
@@ -616,26 +625,28 @@ def fabricate(P, kind, every=1, trim=None, width=None, thickness=None, material=
     for f, what in (("V", "rows"), ("U", "columns")):
         if len(lines[f]) < 2:
             have = inner_r if f == "V" else n - 2
+            kept = len(lines[f])
+            kept = f"no {f} {what}" if kept == 0 else f"only 1 {f} {what[:-1]}"
+            # Every (--every) and Trim (--trim): the panel's and the flag's names
             if trim:
                 spec = ",".join(f"{g}:{lo}:{hi}" for g, (lo, hi) in trim.items())
-                raise InputError(f"the trim {spec} with every={k} keeps {len(lines[f])} {f} {what} of this "
-                                 f"{m} x {n} web: at least 2 are needed")
-            raise InputError(f"every={k} keeps {len(lines[f])} {f} {what}: the web has {have} inner "
-                             f"{what}, at least {k + 1} are needed for two kept {what} of every {k}")
+                raise InputError(f"the trim {spec} with every {k} keeps {kept} of this "
+                                 f"{m} x {n} web: at least 2 are needed; widen the trim"
+                                 + (" or lower Every (--every)" if k > 1 else ""))
+            raise InputError(f"every {k} keeps {kept}: the web has {have} inner {what}, at least "
+                             f"{k + 1} are needed for two kept {what} of every {k}; lower Every (--every)")
     spacing = slat_spacing(P, lines, trim, k, W.geodesic_families(kind))
     if width is None:
         if not np.isfinite(spacing):
             raise InputError("cannot choose a slat width: give --width")
         width = 0.25 * spacing
-    if not (np.isfinite(width) and width > 0):
-        raise InputError(f"slat width must be a positive number, not {width!r}")
+    width = _positive(width, "slat width")
     if width >= spacing:
         raise InputError(f"slat width {width:g} is not below the spacing of the tangential slats "
                          f"({spacing:.4g} scene units): neighbouring slats would overlap")
     if thickness is None:
         thickness = width / 10.0
-    if not (np.isfinite(thickness) and thickness > 0):
-        raise InputError(f"slat thickness must be a positive number, not {thickness!r}")
+    thickness = _positive(thickness, "slat thickness")
 
     ex = SL.extract_slats(P, kind, every=k, width=width, normals=normals, r0=r0, c0=c0, trim=trim)
     N = SL.inner_normals(P, kind, normals).reshape(-1, 3)

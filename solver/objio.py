@@ -178,10 +178,7 @@ def read_web_obj(path, cols=None, kind=None):
     k = len(X)
 
     if kind is not None:
-        try:
-            kind = check_kind(kind)
-        except ValueError as exc:
-            raise InputError(str(exc)) from None
+        kind = check_kind(kind)
 
     if header is not None:
         if kind is not None and header["kind"] is not None and header["kind"] != kind:
@@ -365,10 +362,7 @@ def web_obj_text(P, kind):
     ``(rn+c, rn+c+1, (r+1)n+c+1, (r+1)n+c)``. Refuses NaN/inf (InputError naming
     the vertex).
     """
-    try:
-        kind = check_kind(kind)
-    except ValueError as exc:
-        raise InputError(str(exc)) from None
+    kind = check_kind(kind)
     P = _finite_array(P, lambda a: a.ndim == 3 and a.shape[2] == 3 and a.shape[0] >= 1 and a.shape[1] >= 1,
                       "web", "(rows, cols, 3)")
     m, n = P.shape[:2]

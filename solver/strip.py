@@ -196,11 +196,15 @@ def first_strip(curve, kind, flip_side=False, width_start=1.0, width_end=1.0,
     X = np.array(X, dtype=np.float64, copy=True)
     ws, we = _check_float(width_start, "width_start"), _check_float(width_end, "width_end")
     ts, te = _check_float(tilt_start, "tilt_start"), _check_float(tilt_end, "tilt_end")
-    if not (ws > 0 and we > 0):
-        raise InputError(f"strip widths must be positive, got width_start={ws}, width_end={we}")
-    if not (abs(ts) < 90 and abs(te) < 90):
-        raise InputError(f"strip tilts must lie strictly between -90 and 90 degrees, "
-                         f"got tilt_start={ts}, tilt_end={te}")
+    # named as the command line and a design file name them (Blender's
+    # Width/Tilt Start/End sliders cannot leave these ranges)
+    for flag, w in (("--width-start", ws), ("--width-end", we)):
+        if not w > 0:
+            raise InputError(f"{flag} must be positive (a factor of the first strip's triangle "
+                             f"height), not {w:g}")
+    for flag, t in (("--tilt-start", ts), ("--tilt-end", te)):
+        if not abs(t) < 90:
+            raise InputError(f"{flag} must lie strictly between -90 and 90 degrees, not {t:g}")
 
     B = consistent_binormals(X)
     E = X[1:] - X[:-1]                      # edge (c-1, c) at index c-1
@@ -287,7 +291,7 @@ def strip_from_two_curves(V0, V1):
         if X.ndim != 2 or X.shape[1] != 3:
             raise InputError(f"{name} has shape {X.shape}: a curve is a (points, 3) array")
         if len(X) < 2:
-            raise InputError(f"{name} has only {len(X)} points: give at least 2")
+            raise InputError(f"{name} has {_curves.points_text(len(X))}: give at least 2")
         bad = ~np.isfinite(X).all(axis=1)
         if bad.any():
             raise InputError(f"{name} has a NaN or infinite coordinate at point {int(np.argmax(bad))}")

@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .errors import InputError
+
 FAMILIES = ("V", "U", "W")
 
 #: Step (dr, dc) from a vertex to its successor along each family.
@@ -31,10 +33,11 @@ KINDS = {
 
 
 def check_kind(kind: str) -> str:
-    """Return ``kind`` upper-cased, or raise ``ValueError`` naming the valid kinds."""
+    """Return ``kind`` upper-cased, or raise InputError (a ValueError) naming
+    the valid kinds: a kind is the user's choice (a flag, a file header)."""
     k = str(kind).upper()
     if k not in KINDS:
-        raise ValueError(f"unknown web kind {kind!r}: use one of {', '.join(KINDS)}")
+        raise InputError(f"unknown web kind {kind!r}: use one of {', '.join(KINDS)}")
     return k
 
 

@@ -126,7 +126,7 @@ def _no_output(tmp_path, d):
 
 @pytest.mark.parametrize("kw, match", [
     ({"width": 50.0}, "spacing"),
-    ({"every": 4}, "every=4"),
+    ({"every": 4}, "every 4 keeps"),
     ({"material": "eleven"}, "material"),
     ({"material": "11,-3"}, "positive"),
     ({"trim": "V:1"}, "trim"),

@@ -695,3 +695,43 @@ def test_a_flat_web_is_said_to_be_flat():
     notes.clear()
     DS.run({"kind": "AGG", "curve": curve5(), "rows": 4}, warn=notes.append)
     assert not any("flat" in n for n in notes), notes
+
+
+def test_design_messages_name_the_flags():
+    """Messages said 'cols must be at least 4', 'width_start=0.0' and
+    '2 points: give at least 4 (or have it resampled: --cols N)' even with
+    --cols given; and '1 points'."""
+    arc = np.stack([np.cos(np.linspace(0, 1.5, 3)), np.sin(np.linspace(0, 1.5, 3)), np.zeros(3)], axis=1)
+    cases = [({"curve": arc[:2]}, "V_0 has only 2 points: give at least 4 (or have it resampled: --cols N)"),
+             ({"curve": arc[:2], "cols": 12}, "V_0 has only 2 points: give at least 3"),
+             ({"curve": arc[:1]}, "V_0 has only 1 point: give at least 4 (or"),
+             ({"curve": arc, "cols": 3}, "--cols must be at least 4, not 3"),
+             ({"curve": arc, "cols": 8, "rows": 1}, "--rows must be at least 2 (the first strip, V_0 and V_1), not 1"),
+             ({"curve": arc, "cols": 8, "lambda-fair": -0.5}, "--lambda-fair must not be negative, not -0.5"),
+             ({"curve": arc, "cols": 8, "width-start": 0}, "--width-start must be positive"),
+             ({"curve": arc, "cols": 8, "tilt-end": 95}, "--tilt-end must lie strictly between -90 and 90 "
+                                                          "degrees, not 95")]
+    for design, words in cases:
+        with pytest.raises(InputError) as e:
+            DS.run({"kind": "GGG", "rows": 3, "iterations": 0, **design})
+        assert words in str(e.value), (design, str(e.value))
+        if "cols" in design:
+            assert "resampled" not in str(e.value)  # --cols is given already
+
+
+def test_api_misuse_gets_input_errors():
+    """A calling program's wrong values got TypeError/AttributeError from deep
+    inside (np.isfinite('abc'), [].items()); now one-line InputErrors."""
+    from solver import fabricate as F
+    from solver import web
+    from tests import analytic as an
+    with pytest.raises(InputError, match="a design is a dict of option names and values, not list"):
+        DS.normalize([("kind", "GGG")])
+    with pytest.raises(InputError, match="unknown web kind 'xyz': use one of GGG, AGG, AAG"):
+        web.check_kind("xyz")
+    P = an.cylinder_ggg(12, 14)
+    for kw, words in ((dict(width="abc"), "slat width must be a positive number, not 'abc'"),
+                      (dict(unit_scale=None), "unit scale must be a positive number of metres"),
+                      (dict(thickness=-1), "slat thickness must be a positive number, not -1")):
+        with pytest.raises(InputError, match=words):
+            F.fabricate(P, "GGG", check=False, **kw)

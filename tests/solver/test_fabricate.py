@@ -402,7 +402,7 @@ def test_cli_writes_the_five_files(tmp_path):
 
 
 @pytest.mark.parametrize("args, words", [
-    (["--every", 12], "every=12"),
+    (["--every", 12], "every 12 keeps"),
     (["--width", 0], "width"),
     (["--width", 3.0], "spacing"),
     (["--trim", "V:2"], "trim"),
@@ -492,6 +492,19 @@ def test_outdir_refuses_a_folder_where_a_file_goes(tmp_path):
         outdir.write(str(out), {"a.txt": "new\n", "b.txt": "2\n"})
     assert (out / "a.txt").read_text() == "old\n"
     assert sorted(os.listdir(out)) == ["a.txt", "b.txt"]  # no temporary folder left
+
+
+def test_too_few_kept_lines_are_named_in_words():
+    """'every=20 keeps 1 V rows': the setting's panel name and the grammar."""
+    P = an.cylinder_ggg(12, 14)
+    with pytest.raises(InputError) as e:
+        F.fabricate(P, "GGG", every=10, check=False)
+    assert str(e.value) == ("every 10 keeps only 1 V row: the web has 10 inner rows, at least 11 are "
+                            "needed for two kept rows of every 10; lower Every (--every)")
+    with pytest.raises(InputError) as e:
+        F.fabricate(P, "GGG", trim="V:3:3", check=False)
+    assert str(e.value) == ("the trim V:3:3 with every 1 keeps only 1 V row of this 12 x 14 web: "
+                            "at least 2 are needed; widen the trim")
 
 
 def test_trim_beyond_the_web_is_refused_with_the_valid_range(tmp_path):
