@@ -72,6 +72,7 @@ class GRIDSHELL_OT_extract_slats(bpy.types.Operator):
             self.report({"ERROR"}, error_line(exc))
             return {"CANCELLED"}
         overlap = overlap_warning(P, web.gridshell.kind, self.every, width)
+        sparse = sparse_warning(P, self.every)
         coll = webmesh.owned_collection(context, web, f"{web.name} Slats", MARK, KEY)
         made = []
         for fam in W.FAMILIES:
@@ -98,9 +99,22 @@ class GRIDSHELL_OT_extract_slats(bpy.types.Operator):
             self.report({"INFO"}, f"Note: {len(stray)} earlier slat object{'s' if len(stray) > 1 else ''} "
                                   f"of '{web.name}' lie outside '{coll.name}' ('{stray[0]}'"
                                   f"{' ...' if len(stray) > 1 else ''}); they were left as they are")
-        if overlap:
-            self.report({"WARNING"}, overlap)
+        for warning in (overlap, sparse):
+            if warning:
+                self.report({"WARNING"}, warning)
         return {"FINISHED"}
+
+
+def sparse_warning(P, every) -> str:
+    """The warning when Every keeps fewer than two V rows or U columns
+    (:func:`solver.fabricate.check_kept_lines`), else "". The slats are still
+    made (a preview), but Export Fabrication and Show Flat Slats refuse them."""
+    m, n, _ = P.shape
+    try:
+        FB.check_kept_lines(SL.kept_lines(m, n, every), m, n, every)
+    except ValueError as exc:
+        return f"{exc} (Export Fabrication refuses this Every)"
+    return ""
 
 
 def overlap_warning(P, kind, every, width) -> str:

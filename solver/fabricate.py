@@ -545,6 +545,26 @@ def _check_trim_in_web(trim, m, n):
                              f"give {f} bounds within {a}..{b}")
 
 
+def check_kept_lines(lines: dict, m: int, n: int, k: int, trim=None) -> None:
+    """InputError unless ``lines`` (:func:`solver.slats.kept_lines` of an
+    m x n web with every ``k`` and ``trim``) keeps at least two V rows and
+    two U columns: slats held to the grid at one line only are no gridshell.
+    Shared by :func:`fabricate` and Blender's Extract Slats (a warning there)."""
+    for f, what in (("V", "rows"), ("U", "columns")):
+        if len(lines[f]) < 2:
+            have = m - 2 if f == "V" else n - 2
+            kept = len(lines[f])
+            kept = f"no {f} {what}" if kept == 0 else f"only 1 {f} {what[:-1]}"
+            # Every (--every) and Trim (--trim): the panel's and the flag's names
+            if trim:
+                spec = ",".join(f"{g}:{lo}:{hi}" for g, (lo, hi) in trim.items())
+                raise InputError(f"the trim {spec} with every {k} keeps {kept} of this "
+                                 f"{m} x {n} web: at least 2 are needed; widen the trim"
+                                 + (" or lower Every (--every)" if k > 1 else ""))
+            raise InputError(f"every {k} keeps {kept}: the web has {have} inner {what}, at least "
+                             f"{k + 1} are needed for two kept {what} of every {k}; lower Every (--every)")
+
+
 def _positive(value, what: str, must: str = "a positive number") -> float:
     """``value`` as a finite positive float; InputError naming ``what``
     otherwise (also for a string or None from a calling program, which
@@ -621,20 +641,7 @@ def fabricate(P, kind, every=1, trim=None, width=None, thickness=None, material=
         if shift not in W.FAMILIES:
             raise InputError(f"shift family {shift!r} is not V, U or W")
     lines = SL.kept_lines(m, n, k, r0, c0, trim)
-    inner_r = m - 2
-    for f, what in (("V", "rows"), ("U", "columns")):
-        if len(lines[f]) < 2:
-            have = inner_r if f == "V" else n - 2
-            kept = len(lines[f])
-            kept = f"no {f} {what}" if kept == 0 else f"only 1 {f} {what[:-1]}"
-            # Every (--every) and Trim (--trim): the panel's and the flag's names
-            if trim:
-                spec = ",".join(f"{g}:{lo}:{hi}" for g, (lo, hi) in trim.items())
-                raise InputError(f"the trim {spec} with every {k} keeps {kept} of this "
-                                 f"{m} x {n} web: at least 2 are needed; widen the trim"
-                                 + (" or lower Every (--every)" if k > 1 else ""))
-            raise InputError(f"every {k} keeps {kept}: the web has {have} inner {what}, at least "
-                             f"{k + 1} are needed for two kept {what} of every {k}; lower Every (--every)")
+    check_kept_lines(lines, m, n, k, trim)
     spacing = slat_spacing(P, lines, trim, k, W.geodesic_families(kind))
     if width is None:
         if not np.isfinite(spacing):

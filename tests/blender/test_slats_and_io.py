@@ -350,6 +350,21 @@ def test_extract_slats_warns_when_slats_overlap(capfd):
     assert len(bpy.data.collections["Arc Web Slats"].objects) == 3
 
 
+def test_extract_slats_warns_when_every_keeps_one_line(capfd):
+    """Every 20 on an 8 x 16 web made one slat per family without a word,
+    while Export Fabrication refuses it."""
+    build(curve=make_curve(), kind="AAG", rows=8, cols=16)
+    capfd.readouterr()
+    assert bpy.ops.gridshell.extract_slats(every=20) == {"FINISHED"}
+    printed = capfd.readouterr().out
+    assert ("Warning: every 20 keeps only 1 V row: the web has 6 inner rows, at least 21 are needed"
+            in printed), printed
+    assert "Export Fabrication refuses this Every" in printed
+    capfd.readouterr()
+    assert bpy.ops.gridshell.extract_slats(every=2) == {"FINISHED"}
+    assert "keeps only" not in capfd.readouterr().out
+
+
 def test_appended_slats_renamed_for_a_name_clash_are_still_the_webs(tmp_path):
     """A web appended with its slats into a file whose own web and slats have
     the same names gets '... Slats U.001' and so on: they no longer carried
