@@ -68,6 +68,10 @@ class GRIDSHELL_OT_extract_slats(bpy.types.Operator):
                                      thickness=self.thickness)
             if not any(slats.values()):
                 raise ValueError("no slats: the web has too few inner vertices")
+            for fam in W.FAMILIES:  # before anything is made (an empty collection, a mesh)
+                if slats[fam]:
+                    webmesh.check_storable(np.concatenate([s.vertices for s in slats[fam]]),
+                                           f"the mesh of the {fam} slats")
         except Exception as exc:  # noqa: BLE001
             self.report({"ERROR"}, error_line(exc))
             return {"CANCELLED"}
@@ -111,9 +115,13 @@ def sparse_warning(P, every) -> str:
     made (a preview), but Export Fabrication and Show Flat Slats refuse them."""
     m, n, _ = P.shape
     try:
-        FB.check_kept_lines(SL.kept_lines(m, n, every), m, n, every)
+        lines = SL.kept_lines(m, n, every)
+    except Exception:  # noqa: BLE001 - a warning must never lose the slats
+        return ""
+    try:
+        FB.check_kept_lines(lines, m, n, every)
     except ValueError as exc:
-        return f"{exc} (Export Fabrication refuses this Every)"
+        return f"{exc}; Export Fabrication refuses it"
     return ""
 
 

@@ -115,14 +115,17 @@ class GRIDSHELL_OT_show_flat_slats(FC.FabricationOverrides, bpy.types.Operator):
             fams = {f: [it for it in items if it[0].family == f] for f in W.FAMILIES}
             arrays = {f: family_arrays(its, scale, fab.material, fab.thickness)
                       for f, its in fams.items() if its}
+            loc = placement(web, P, 2.0 * max(fab.width, 5.0 * scale))
             for f, arr in arrays.items():
                 if not np.all(np.isfinite(arr[0])):
                     raise ValueError(f"the flat {f} slats have non-finite coordinates")
+                # before anything is made: a mesh writer that refuses them
+                # later would leave an empty collection and mesh behind
+                webmesh.check_storable(arr[0] + np.asarray(loc), f"the mesh of the flat {f} slats")
         except Exception as exc:  # noqa: BLE001 - one line, nothing created
             self.report({"ERROR"}, error_line(exc))
             return {"CANCELLED"}
         coll = webmesh.owned_collection(context, web, f"{web.name} Flat Slats", MARK, KEY)
-        loc = placement(web, P, 2.0 * max(fab.width, 5.0 * scale))
         made = []
         for f, (verts, faces, slat_of, node, stress) in arrays.items():
             name = f"{web.name} Flat {f}"

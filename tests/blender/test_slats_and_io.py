@@ -231,6 +231,23 @@ def test_a_web_beyond_float32_is_refused_not_written_as_inf(tmp_path):
         assert np.array_equal(coords(web), co) and all(np.isfinite(coords(web)).ravel())
 
 
+def test_slats_beyond_float32_are_refused_before_anything_is_made():
+    """Extract Slats on a web scaled to 2e38 in the scene raised a traceback
+    from the mesh writer and left an empty collection and a mesh behind."""
+    web = build(curve=make_curve(), kind="AAG", rows=8, cols=16)
+    web.scale = (2e38, 2e38, 2e38)
+    bpy.context.view_layer.update()
+    before = datablock_counts()
+    with pytest.raises(RuntimeError,
+                       match="the mesh of the [VUW] slats has coordinates up to .*32-bit floats") as e:
+        bpy.ops.gridshell.extract_slats()
+    assert "Traceback" not in str(e.value)
+    with pytest.raises(RuntimeError) as e:
+        bpy.ops.gridshell.show_flat_slats()
+    assert "Traceback" not in str(e.value)
+    assert datablock_counts() == before
+
+
 def test_file_menu_entries():
     import sys
     from gs_helpers import MODULE
@@ -359,7 +376,7 @@ def test_extract_slats_warns_when_every_keeps_one_line(capfd):
     printed = capfd.readouterr().out
     assert ("Warning: every 20 keeps only 1 V row: the web has 6 inner rows, at least 21 are needed"
             in printed), printed
-    assert "Export Fabrication refuses this Every" in printed
+    assert "lower Every (--every); Export Fabrication refuses it" in printed
     capfd.readouterr()
     assert bpy.ops.gridshell.extract_slats(every=2) == {"FINISHED"}
     assert "keeps only" not in capfd.readouterr().out
