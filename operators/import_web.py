@@ -54,15 +54,19 @@ def import_web(context, filepath, cols=None, kind=None, faces=None, notes=None):
     faces = faces or gs.faces
     name = os.path.splitext(os.path.basename(filepath))[0] or "Web"
     obj = webmesh.new_web_object(context, name, session.P, faces)
-    pg = obj.gridshell
-    pg.is_web = True
-    pg.kind = session.kind
-    pg.faces = faces
-    pg.source = os.path.basename(filepath)
-    pg.design = webstate.design_json(d, {"web": filepath})
-    pg.iterations, pg.tolerance = gs.iterations, gs.tolerance
-    pg.lambda_fair, pg.lambda_appro, pg.lambda_guide = gs.lambda_fair, gs.lambda_appro, gs.lambda_guide
-    webstate.store(obj, session, reset=True)
+    try:
+        pg = obj.gridshell
+        pg.is_web = True
+        pg.kind = session.kind
+        pg.faces = faces
+        pg.source = os.path.basename(filepath)
+        pg.design = webstate.design_json(d, {"web": filepath})
+        pg.iterations, pg.tolerance = gs.iterations, gs.tolerance
+        pg.lambda_fair, pg.lambda_appro, pg.lambda_guide = gs.lambda_fair, gs.lambda_appro, gs.lambda_guide
+        webstate.store(obj, session, reset=True)
+    except Exception:
+        webmesh.remove_object(obj)  # half made: ours, so it goes (nothing of the user's)
+        raise
     return obj
 
 

@@ -248,6 +248,25 @@ def test_slats_beyond_float32_are_refused_before_anything_is_made():
     assert datablock_counts() == before
 
 
+@pytest.mark.parametrize("step", ["store", "evaluate_and_show"])
+def test_a_failed_import_leaves_no_half_made_object(tmp_path, monkeypatch, step):
+    """The object made before the web's state was stored stayed in the
+    scene when storing it failed (only a failed evaluation removed it)."""
+    S = solver()
+    P = S.design.run({"kind": "GGG", "curve": np.array(ARC), "cols": 8, "rows": 4})[0].P
+    f = tmp_path / "w.obj"
+    S.objio.write_web_obj(str(f), P, "GGG")
+    webstate = sys.modules[f"{MODULE}.operators.webstate"]
+
+    def fail(*a, **k):
+        raise ValueError("simulated failure")
+    monkeypatch.setattr(webstate, step, fail)
+    before = datablock_counts()
+    with pytest.raises(RuntimeError, match="simulated failure"):
+        bpy.ops.gridshell.import_web(filepath=str(f))
+    assert datablock_counts() == before
+
+
 def test_file_menu_entries():
     import sys
     from gs_helpers import MODULE
