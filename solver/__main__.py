@@ -36,13 +36,25 @@ def _run() -> int:
         signal.signal(signal.SIGINT, _on_sigint)
     except ValueError:  # not the main thread (run from a test's thread): Python's own stays
         pass
+    # NumPy prints an interrupt inside a C extension's import of it (PyErr_Print,
+    # a traceback) before it raises its ImportError: what the import writes
+    # to stderr is held back, and dropped when the import was interrupted
+    import io
+
+    real, held = sys.stderr, io.StringIO()
+    sys.stderr = held
     try:
-        from .cli import main  # NumPy and SciPy load here
+        try:
+            from .cli import main  # NumPy and SciPy load here
+        finally:
+            sys.stderr = real
     except BaseException as exc:  # noqa: BLE001 - only an interrupt is ours to word
         if _interrupted(exc) or SIGINT_SEEN:
             print("error: interrupted", file=sys.stderr)
             return 130
+        sys.stderr.write(held.getvalue())
         raise
+    sys.stderr.write(held.getvalue())  # an import's warnings, if any
     return main()
 
 

@@ -32,5 +32,32 @@ def blas_threads():
     if ThreadpoolController is None or limit <= 0:
         return contextlib.nullcontext()
     if _controller is None:
-        _controller = ThreadpoolController()
+        _controller = _new_controller()
     return _controller.limit(limits=limit, user_api="blas")
+
+
+def _new_controller():
+    """A ThreadpoolController, made with Ctrl+C held back: it finds the BLAS
+    libraries through a ctypes callback, and a KeyboardInterrupt raised
+    inside one is printed as a traceback and swallowed (the command then
+    ran on and exited 0). Held, it is passed on right after, to the handler
+    that was there. (Masking SIGINT does not do it: another thread, one of
+    BLAS's, takes the signal and Python still runs its handler here.)"""
+    import signal
+    import threading
+
+    prev = signal.getsignal(signal.SIGINT)
+    if threading.current_thread() is not threading.main_thread() or prev is None:
+        return ThreadpoolController()  # not ours to change (a thread; a C handler)
+    held = []
+    signal.signal(signal.SIGINT, lambda signum, frame: held.append(frame))
+    try:
+        controller = ThreadpoolController()
+    finally:
+        signal.signal(signal.SIGINT, prev)
+    if held:
+        if callable(prev):
+            prev(signal.SIGINT, held[0])  # Python's own raises KeyboardInterrupt
+        elif prev == signal.SIG_DFL:  # pragma: no cover - no Python handler at all
+            os.kill(os.getpid(), signal.SIGINT)
+    return controller

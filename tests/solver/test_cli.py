@@ -900,6 +900,36 @@ def test_ctrl_c_while_loading_is_one_line(monkeypatch, capsys):
     assert capsys.readouterr().err.strip() == "error: interrupted"
 
 
+def test_ctrl_c_while_threadpoolctl_looks_for_blas_is_an_interrupt(monkeypatch):
+    """threadpoolctl finds BLAS through a ctypes callback, where a Ctrl+C
+    was printed as a traceback and swallowed: the command ran on and exited
+    0 (about 1 in 30 signals at 0.25 s). The controller is now made with the
+    interrupt held back and passed on once it is made."""
+    import signal
+
+    from solver import _blas
+
+    done = []
+
+    class Controller:  # stands in for threadpoolctl's: the signal lands inside
+        def __init__(self):
+            os.kill(os.getpid(), signal.SIGINT)
+            for _ in range(1000):  # Python runs the handler between bytecodes
+                pass
+            done.append(True)
+
+    monkeypatch.setattr(_blas, "ThreadpoolController", Controller)
+    monkeypatch.setattr(_blas, "_controller", None)
+    monkeypatch.setenv("GRIDSHELL_BLAS_THREADS", "1")
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            _blas.blas_threads()
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    assert done == [True]  # made to the end, the interrupt after it
+
+
 def test_ctrl_c_on_the_command_line_is_one_line():
     """The same through a real signal (a smoke test: where the signal lands
     depends on the machine's speed)."""
