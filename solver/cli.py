@@ -39,32 +39,32 @@ def _design_parser(sub):
     A("--kind", type=str.upper, choices=DS.CHOICES["kind"],
       help="web type (required unless a --strip/--web file's header names it)")
     src = p.add_mutually_exclusive_group()
-    src.add_argument("--curve", help="first curve V_0 (curve OBJ)")
-    src.add_argument("--strip", help="first strip (2-row web OBJ)")
-    src.add_argument("--web", help="existing web (web OBJ) to grow or optimize")
-    A("--curve2", help="second curve V_1 (with --curve; paper Fig. 21)")
+    src.add_argument("--curve", metavar="F.obj", help="first curve V_0 (curve OBJ)")
+    src.add_argument("--strip", metavar="F.obj", help="first strip (2-row web OBJ)")
+    src.add_argument("--web", metavar="F.obj", help="existing web (web OBJ) to grow or optimize")
+    A("--curve2", metavar="F1.obj", help="second curve V_1 (with --curve; paper Fig. 21)")
     A("--cols", type=int, metavar="N", help="resample curves to N points; row length of header-less web files")
     A("--diagonal", choices=DS.CHOICES["diagonal"],
       help="diagonals of --strip/--web input: main (r,c)->(r+1,c+1) or mirrored "
            "(r,c)->(r+1,c-1); auto (default) tests webs of 3+ rows, takes main for strips")
-    A("--guide", help="guide curve (curve OBJ) for AGG and GGG")
-    A("--guide-angle", type=float, help="align the guide: angle of its first edge, degrees")
-    A("--guide-rotation", type=float, help="align the guide: rotation about its first edge, degrees")
-    A("--rows", type=int, help="total row count of the result (required)")
-    A("--iterations", type=int,
+    A("--guide", metavar="G.obj", help="guide curve (curve OBJ) for AGG and GGG")
+    A("--guide-angle", type=float, metavar="DEG", help="align the guide: angle of its first edge, degrees")
+    A("--guide-rotation", type=float, metavar="DEG", help="align the guide: rotation about its first edge, degrees")
+    A("--rows", type=int, metavar="M", help="total row count of the result (required)")
+    A("--iterations", type=int, metavar="K",
       help=f"solver iterations per optimization round (default {DS.DEFAULTS['iterations']}; "
            "0: propagate only)")
     A("--tolerance", type=float, metavar="X",
       help=f"stop when E_c <= X (default {DS.DEFAULTS['tolerance']:g}; 0: run every iteration)")
     A("--optimize-every", type=int, metavar="K", help="optimize after every K new rows (default 1)")
-    A("--sweeps", type=int,
+    A("--sweeps", type=int, metavar="N",
       help=f"adjustment sweeps per new row, AGG and AAG (default {DS.DEFAULTS['sweeps']})")
-    A("--lambda-fair", type=float,
+    A("--lambda-fair", type=float, metavar="X",
       help=f"λ_fair, fairness weight (default {_W.fair:g}, the paper's)")
-    A("--lambda-appro", type=float,
+    A("--lambda-appro", type=float, metavar="X",
       help=f"λ_appro, weight of the closeness to the first curve or strip (default {_W.appro:g}; "
            "lowered by the final polish unless given)")
-    A("--lambda-guide", type=float,
+    A("--lambda-guide", type=float, metavar="X",
       help=f"λ_guide, guide curve weight (default {_W.guide:g}; lowered by the final polish "
            "unless given)")
     A("--approximate", choices=DS.CHOICES["approximate"],
@@ -73,13 +73,13 @@ def _design_parser(sub):
     # --no-flip-side switches a design file's flip-side off
     A("--flip-side", action=argparse.BooleanOptionalAction, default=None,
       help="build the first strip on the other side of V_0")
-    A("--width-start", type=float,
+    A("--width-start", type=float, metavar="X",
       help="first strip: triangle height factor at V_0's start (default 1: equilateral)")
-    A("--width-end", type=float,
+    A("--width-end", type=float, metavar="X",
       help="first strip: triangle height factor at V_0's end (default 1)")
-    A("--tilt-start", type=float,
+    A("--tilt-start", type=float, metavar="DEG",
       help="first strip: tilt of the triangles about V_0 at its start, degrees (default 0)")
-    A("--tilt-end", type=float, help="first strip: tilt at V_0's end, degrees (default 0)")
+    A("--tilt-end", type=float, metavar="DEG", help="first strip: tilt at V_0's end, degrees (default 0)")
     A("--propagation", choices=DS.CHOICES["propagation"],
       help="new rows by the paper's rule (default) or by offsetting (baseline, paper Fig. 16)")
     A("--energy", choices=DS.CHOICES["energy"],
@@ -87,9 +87,9 @@ def _design_parser(sub):
     A("--optimizer", choices=DS.CHOICES["optimizer"],
       help="step rule: auto (default: damped Gauss-Newton while growing, Levenberg-Marquardt "
            "to polish), or gn or lm for every round")
-    A("--config", help="JSON design file (keys: long flag names; flags override it)")
-    A("--out", metavar="WEB.obj", help="output web OBJ (required)")
-    A("--report", help="output report JSON")
+    A("--config", metavar="DESIGN.json", help="JSON design file (keys: long flag names; flags override it)")
+    A("--out", metavar="WEB.obj", help="output web OBJ (required, or out in the --config file)")
+    A("--report", metavar="R.json", help="output report JSON")
     A("--quiet", action="store_const", const=True, default=None,
       help="no progress lines (warnings still go to stderr)")
     A("--json", action="store_true", help="print the report as one JSON line")
@@ -102,7 +102,7 @@ def _evaluate_parser(sub):
     p.add_argument("web", help="web OBJ")
     p.add_argument("--kind", type=str.upper, choices=DS.CHOICES["kind"],
                    help="web type (required unless the file's header names it)")
-    p.add_argument("--cols", type=int,
+    p.add_argument("--cols", type=int, metavar="N",
                    help="row length of web files without a gridshell-web header")
     p.add_argument("--diagonal", choices=DS.CHOICES["diagonal"], default="auto",
                    help="diagonal the constraints are evaluated on: main (r,c)->(r+1,c+1), "
@@ -120,18 +120,18 @@ def _fabricate_parser(sub):
     A("web", help="web OBJ")
     A("--kind", type=str.upper, choices=DS.CHOICES["kind"],
       help="web type (required unless the file's header names it)")
-    A("--cols", type=int, help="row length of web files without a gridshell-web header")
+    A("--cols", type=int, metavar="N", help="row length of web files without a gridshell-web header")
     A("--diagonal", choices=DS.CHOICES["diagonal"], default="auto",
       help="diagonal W runs on: main (r,c)->(r+1,c+1), mirrored (r,c)->(r+1,c-1) or auto "
            "(default: main for a file with our header, else mirrored only when its E_c is "
            "clearly lower; a mirrored web's columns are numbered from the other end)")
     A("--every", type=int, default=1, metavar="K",
       help="keep every k-th polyline of each family (default 1)")
-    A("--trim", help="keep index ranges, e.g. V:2:30,U:3:20,W:-5:5")
-    A("--width", type=float, help="slat width, scene units (default: a quarter of the slat spacing)")
-    A("--thickness", type=float, help="slat thickness, scene units (default: width / 10)")
-    A("--material", help="E_GPa,sigma_MPa: Young's modulus and allowable stress")
-    A("--unit-scale", type=float, default=1.0, help="metres per scene unit for the cut files (default 1)")
+    A("--trim", metavar="SPEC", help="keep index ranges, e.g. V:2:30,U:3:20,W:-5:5")
+    A("--width", type=float, metavar="X", help="slat width, scene units (default: a quarter of the slat spacing)")
+    A("--thickness", type=float, metavar="X", help="slat thickness, scene units (default: width / 10)")
+    A("--material", metavar="E,σ", help="E_GPa,sigma_MPa: Young's modulus and allowable stress")
+    A("--unit-scale", type=float, default=1.0, metavar="S", help="metres per scene unit for the cut files (default 1)")
     A("--shift", type=str.upper, choices=("V", "U", "W"),
       help="shift this family by half a node spacing in the node schedule (paper §1)")
     A("--out", metavar="DIR", help="output directory (required)")
