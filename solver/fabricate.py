@@ -66,6 +66,7 @@ slats (measured from the shifted copy's point level with the slat's start).
 """
 from __future__ import annotations
 
+import numbers
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -566,13 +567,11 @@ def check_kept_lines(lines: dict, m: int, n: int, k: int, trim=None) -> None:
 
 
 def _positive(value, what: str, must: str = "a positive number") -> float:
-    """``value`` as a finite positive float; InputError naming ``what``
-    otherwise (also for a string or None from a calling program, which
-    np.isfinite met with a TypeError)."""
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        v = float("nan")
+    """``value`` (a real number, NumPy's too) as a finite positive float;
+    InputError naming ``what`` otherwise, also for a string, a bool or None
+    from a calling program (np.isfinite met those with a TypeError)."""
+    v = float(value) if isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_)) \
+        else float("nan")
     if not (np.isfinite(v) and v > 0):
         raise InputError(f"{what} must be {must}, not {value!r}")
     return v

@@ -732,6 +732,8 @@ def test_api_misuse_gets_input_errors():
     P = an.cylinder_ggg(12, 14)
     for kw, words in ((dict(width="abc"), "slat width must be a positive number, not 'abc'"),
                       (dict(unit_scale=None), "unit scale must be a positive number of metres"),
-                      (dict(thickness=-1), "slat thickness must be a positive number, not -1")):
+                      (dict(thickness=-1), "slat thickness must be a positive number, not -1"),
+                      (dict(width="0.002"), "slat width must be a positive number, not '0.002'"),
+                      (dict(thickness=True), "slat thickness must be a positive number, not True")):
         with pytest.raises(InputError, match=words):
             F.fabricate(P, "GGG", check=False, **kw)
