@@ -9,7 +9,7 @@ Development (flat outline of one slat)
 --------------------------------------
 A slat is a ribbon along its centre line X (k, 3) with unit width directions
 w (k, 3): ``unit(n x t)`` for a geodesic slat tangent to the surface, ``n``
-for an asymptotic lamella normal to it, ``n`` the web's normal at each vertex
+for an asymptotic (upright) slat normal to it, ``n`` the web's normal at each vertex
 (the minimized auxiliary normal, never the polyline's Frenet frame). At vertex
 i the ribbon's plane is span(t_i, w_i), with unit normal b_i = unit(t_i x w_i).
 
@@ -24,7 +24,7 @@ its 3D angle to the centre line (the angle between t_i and w_i in the ribbon
 plane, 90 degrees for tangent slats), so the width direction is kept too.
 A geodesic has zero geodesic curvature, and an asymptotic curve has the
 surface normal as binormal (its osculating plane is the tangent plane), so
-the lamella plane span(t, n) is its rectifying plane, in which it does not
+the upright slat's plane span(t, n) is its rectifying plane, in which it does not
 turn: on an exact web both develop straight. (With the Frenet binormal in
 place of n every curve would develop straight; that is why n must come from
 the web.)
@@ -38,7 +38,7 @@ Bending and twist
 -----------------
 At each inner vertex the discrete curvature vector is
 kappa = 2 (e+ / |e+| - e- / |e-|) / (|e-| + |e+|). A tangent slat bends about
-its weak axis by the normal curvature kappa . n; a lamella by the geodesic
+its weak axis by the normal curvature kappa . n; an upright slat by the geodesic
 curvature kappa . unit(n x t) (its thin direction is across the surface).
 The twist rate is the geodesic torsion: per edge, the signed rotation of n
 about the edge divided by the edge length. With a material (E in GPa,
@@ -154,7 +154,7 @@ def bending_twist(X, nrm, typ):
     """Weak-axis curvature (k,) (0 at the ends) and twist rate (k-1,) per edge.
 
     nrm (k, 3) unit web normals; typ "G" (tangent slat: kappa . n) or "A"
-    (lamella: kappa . unit(n x t)). Signs follow n; callers use magnitudes.
+    (upright slat: kappa . unit(n x t)). Signs follow n; callers use magnitudes.
     """
     X = np.asarray(X, float)
     k = len(X)
@@ -390,10 +390,9 @@ def _nodes(P, N, flat):
     # own ends would give one-sided tangents (up to 2 degrees off the central
     # ones at the end nodes), but the web polyline goes on past them (slats
     # run on inner vertices); one-sided only where the web ends too
-    step = {"V": (0, 1), "U": (1, 0), "W": (1, 1)}
     m = P.shape[0]
-    dr = np.concatenate([np.full(len(s.vertices), step[s.family][0]) for s in flat])
-    dc = np.concatenate([np.full(len(s.vertices), step[s.family][1]) for s in flat])
+    dr = np.concatenate([np.full(len(s.vertices), W.STEP[s.family][0]) for s in flat])
+    dc = np.concatenate([np.full(len(s.vertices), W.STEP[s.family][1]) for s in flat])
     r, c = np.divmod(v, n)
     fwd = (r + dr <= m - 1) & (c + dc <= n - 1)
     bwd = (r - dr >= 0) & (c - dc >= 0)

@@ -1,4 +1,4 @@
-"""Slats and lamellas from a web (paper §4, Fig. 3c and Fig. 15).
+"""Slats from a web: tangent and upright (paper §4, Fig. 3c and Fig. 15).
 
 A web ``P`` (m, n, 3) is built into a gridshell from its *inner* vertices
 (1 <= r <= m-2, 1 <= c <= n-2; the boundary rows and columns only support
@@ -7,7 +7,7 @@ ribbon along the polyline:
 
 * geodesic polylines (type G) give **slats tangent to the surface**: the width
   direction is ``unit(n x t)``, in the tangent plane, across the polyline;
-* asymptotic polylines (type A) give **lamellas normal to the surface**: the
+* asymptotic polylines (type A) give **upright slats normal to the surface**: the
   width direction is the surface normal ``n`` itself;
 
 with ``t`` the polyline's tangent (central differences) and ``n`` the web's
@@ -266,7 +266,7 @@ def extract_slats(P, kind, every=1, width=0.05, thickness=0.0, normals=None, r0=
     width, thickness : float
         Ribbon width (> 0) and thickness (>= 0; 0 = flat ribbons), in the
         web's units. The thickness goes along the surface normal for
-        tangent slats and across the surface for lamellas.
+        tangent slats and across the surface for upright slats.
     normals : array, optional
         Vertex normals, (m, n, 3) or (K, 3) (see :func:`inner_normals`).
     r0, c0 : int, optional
