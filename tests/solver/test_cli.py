@@ -1051,16 +1051,16 @@ def test_evaluate_auto_takes_the_diagonal_design_and_fabricate_take(tmp_path):
 
     flat = tmp_path / "flat.obj"
     P = an.plane_web(8, 11)
-    flat.write_text("".join(f"v {x!r} {y!r} {z!r}\n" for x, y, z in P.reshape(-1, 3)))
+    flat.write_text("".join(f"v {x!r} {y!r} {z!r}\n" for x, y, z in P.reshape(-1, 3).tolist()))
     p = solver("evaluate", flat, "--cols", 11, "--kind", "GGG", "--json")
     assert p.returncode == 0, p.stderr
     j = last_json(p.stdout)
     assert j["diagonal"] == "main" and j["E_c"] < 1e-20 and j["E_c_other_diagonal"] < 1e-20
-    if not os.path.exists(ref("AGG.obj")):
+    if not os.path.exists(ref("AAG.obj")):
         pytest.skip("reference data not present")
     Q, _ = objio.read_web_obj(ref("AAG.obj"), cols=36)
     mirrored = tmp_path / "mirrored.obj"
-    mirrored.write_text("".join(f"v {x!r} {y!r} {z!r}\n" for x, y, z in Q[:, ::-1].reshape(-1, 3)))
+    mirrored.write_text("".join(f"v {x!r} {y!r} {z!r}\n" for x, y, z in Q[:, ::-1].reshape(-1, 3).tolist()))
     p = solver("evaluate", mirrored, "--cols", 36, "--kind", "AAG", "--json")
     j = last_json(p.stdout)
     assert j["diagonal"] == "mirrored" and j["E_c"] < 0.5 * j["E_c_other_diagonal"]
@@ -1073,7 +1073,7 @@ def test_a_header_without_kind_is_not_called_missing(tmp_path):
         pytest.skip("reference data not present")
     f = tmp_path / "nokind.obj"
     f.write_text("# gridshell-web rows=42 cols=36\n"
-                 + "".join(f"v {x!r} {y!r} {z!r}\n" for x, y, z in P.reshape(-1, 3)))
+                 + "".join(f"v {x!r} {y!r} {z!r}\n" for x, y, z in P.reshape(-1, 3).tolist()))
     for cmd in (["evaluate", f], ["fabricate", f, "--out", tmp_path / "o"]):
         p = solver(*cmd)
         assert_bad_input(p)
