@@ -16,7 +16,8 @@ Prints one JSON object (``--json``) or a table:
   early when the web's inner part intersects itself) and ``stopped``;
 * ``polish``: the polish of the paper's finished AAG web through the design
   path (``--kind AAG --web AAG.obj --cols 36 --rows 42``, default weights, tolerance 1e-5): wall
-  time, iterations and E_c reached;
+  time, iterations and E_c reached; ``AAG_paper_no_acceleration`` the same
+  with the LM's geodesic acceleration off;
 * ``peak_rss_mb``: peak resident memory of this process.
 
 The paper's files are read from ``GRIDSHELL_REFERENCE_DATA`` (default
@@ -76,10 +77,22 @@ def lm_iteration_ms(P, kind, iterations=5, parts=None):
     return 1e3 * float(np.median(times))
 
 
-def polish_aag():
-    """Polish of the paper's AAG web as `design --kind AAG --web AAG.obj --cols 36 --rows 42` does."""
-    t = time.perf_counter()
-    _, rep = DS.run({"kind": "AAG", "web": os.path.join(DATA, "AAG.obj"), "cols": 36, "rows": 42})
+def polish_aag(accelerate=True):
+    """Polish of the paper's AAG web as `design --kind AAG --web AAG.obj --cols 36 --rows 42` does;
+    ``accelerate=False`` switches the LM's geodesic acceleration off (for comparison only: every
+    Solver the design makes gets ``accelerate = False``)."""
+    init = OPT.Solver.__init__
+
+    def without(self, *a, **k):
+        init(self, *a, **k)
+        self.accelerate = False
+    if not accelerate:
+        OPT.Solver.__init__ = without
+    try:
+        t = time.perf_counter()
+        _, rep = DS.run({"kind": "AAG", "web": os.path.join(DATA, "AAG.obj"), "cols": 36, "rows": 42})
+    finally:
+        OPT.Solver.__init__ = init
     return {"seconds": time.perf_counter() - t, "iterations": rep["iterations"], "E_c": rep["E_c"]}
 
 
@@ -107,7 +120,8 @@ def main(argv=None):
         out["lm_iteration_ms"][f"{kind}_42x36"] = (
             lm_iteration_ms(objio.read_web_obj(path, cols=36)[0], kind, parts=parts)
             if os.path.exists(path) else None)
-    out["polish"] = {"AAG_paper": polish_aag() if have else None}
+    out["polish"] = {"AAG_paper": polish_aag() if have else None,
+                     "AAG_paper_no_acceleration": polish_aag(accelerate=False) if have else None}
     sizes = (100,) if a.quick else (100, 200)
     for s in sizes:
         out["lm_iteration_ms"][f"GGG_{s}x{s}"] = lm_iteration_ms(sphere_web(s, s), "GGG", 3)

@@ -612,9 +612,10 @@ def test_strip_input_notes_the_assumed_diagonal():
 
 
 def test_single_precision_far_from_the_origin_costs_angle_accuracy():
-    """The README's figures for Blender's float32 mesh: a web of 0.3 edges
+    """The README's figures for Blender's float32 mesh: a web of 0.28 edges
     (the Blender tests' arc, 14 columns) rounded to float32 at an offset of
-    0, 100 and 1000 measures 0.07, 0.6 and 11 degrees of largest angle error."""
+    0, 100 and 1000 measures 0.04, 0.6 and 14 degrees of largest angle error
+    (0.02 unrounded)."""
     t = np.linspace(0.0, 1.2, 13)
     arc = np.stack([np.round(3 * np.sin(t), 4), np.round(3 * (1 - np.cos(t)), 4),
                     np.round(0.4 * t, 4)], axis=1)
@@ -625,7 +626,7 @@ def test_single_precision_far_from_the_origin_costs_angle_accuracy():
         Q = (s.P + [off, 0.0, 0.0]).astype(np.float32).astype(np.float64)
         ev = EN.evaluate(Q, "GGG")
         worst[off] = max(ev.angle_deg[f]["max"] for f in "VUW")
-    assert worst[0.0] < 0.1 and 0.3 < worst[100.0] < 1.2 and 5 < worst[1000.0] < 20, worst
+    assert worst[0.0] < 0.06 and 0.4 < worst[100.0] < 0.9 and 9 < worst[1000.0] < 20, worst
 
 
 def test_growth_stopped_message_fits_the_design():
