@@ -107,7 +107,8 @@ def _evaluate_parser(sub):
     p.add_argument("--diagonal", choices=DS.CHOICES["diagonal"], default="auto",
                    help="diagonal the constraints are evaluated on: main (r,c)->(r+1,c+1), "
                         "mirrored (r,c)->(r+1,c-1) or auto (default: mirrored only if its E_c is "
-                        "below half the main one's, as design and fabricate decide)")
+                        "below half the main one's and the main one's above 1e-12, as design "
+                        "and fabricate decide)")
     p.add_argument("--json", action="store_true", help="print the report as one JSON line")
     return p
 
