@@ -250,6 +250,12 @@ def cmd_design(args) -> int:
         _stderr(line + (f" (set in {args.config})" if key in from_file else ""))
 
     session, report = DS.run(d, log, warn=warn)
+    # the record names its files absolutely, so that, saved anywhere as a
+    # --config (whose own paths are taken from its folder), it repeats the run
+    rec = report["design"]
+    for key in DS.INPUT_KEYS + ("out", "report"):
+        if isinstance(rec.get(key), str) and rec[key]:
+            rec[key] = os.path.abspath(rec[key])
     report = _jsonable(report)
     # both files or neither: a web without the report that says how it was
     # made (or a report beside an older web) would mislead

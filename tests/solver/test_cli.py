@@ -131,7 +131,7 @@ def test_design_record_repeats_the_run(ggg_run, tmp_path):
     _, out, rep = ggg_run
     r = json.loads(rep.read_text())
     d = r["design"]
-    assert d["kind"] == "GGG" and d["rows"] == 6 and d["curve"] == ref("curve5.obj")
+    assert d["kind"] == "GGG" and d["rows"] == 6 and d["curve"] == os.path.abspath(ref("curve5.obj"))
     cfg = tmp_path / "D.json"
     d = dict(d, out=str(tmp_path / "W2.obj"), report=None)
     cfg.write_text(json.dumps(d))
@@ -780,6 +780,29 @@ def test_a_read_only_out_directory_is_refused_before_the_work(tmp_path, monkeypa
     with pytest.raises(InputError, match="permission denied"):
         outdir.check(str(ro))  # an existing read-only directory
     assert outdir.check(str(tmp_path / "ok")) == str(tmp_path / "ok")
+
+
+def test_a_report_saved_elsewhere_repeats_a_run_given_relative_flags(tmp_path):
+    """Flags' paths were recorded as typed ('../shared/data/curve5.obj'),
+    while a design file's paths are read from its own folder: the report's
+    design, saved in another folder, could not find the curve."""
+    work = tmp_path / "work"
+    work.mkdir()
+    write_curve(work / "c.obj", objio.read_web_obj(ref("GGG.obj"), cols=36)[0][0])
+    p = subprocess.run([sys.executable, "-m", "solver", "design", "--kind", "GGG", "--curve", "c.obj",
+                        "--rows", "3", "--iterations", "0", "--out", "w.obj", "--report", "r.json",
+                        "--quiet"], cwd=work, capture_output=True, text=True, timeout=120,
+                       env=dict(os.environ, PYTHONPATH=str(ROOT)))
+    assert p.returncode == 0, p.stderr
+    d = json.loads((work / "r.json").read_text())["design"]
+    assert (d["curve"], d["out"], d["report"]) == tuple(str(work / f) for f in ("c.obj", "w.obj", "r.json"))
+    saved = tmp_path / "elsewhere" / "d.json"
+    saved.parent.mkdir()
+    saved.write_text(json.dumps(dict(d, out="w2.obj", report=None)))
+    q = solver("design", "--config", saved, "--quiet")
+    assert q.returncode == 0, q.stderr
+    np.testing.assert_allclose(objio.read_web_obj(saved.parent / "w2.obj")[0],
+                               objio.read_web_obj(work / "w.obj")[0], rtol=0, atol=1e-12)
 
 
 def test_paths_in_a_design_file_are_taken_from_its_folder(tmp_path):
