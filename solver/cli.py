@@ -55,7 +55,8 @@ def _design_parser(sub):
       help=f"solver iterations per optimization round (default {DS.DEFAULTS['iterations']}; "
            "0: propagate only)")
     A("--tolerance", type=float, metavar="X",
-      help=f"stop when E_c <= X (default {DS.DEFAULTS['tolerance']:g}; 0: run every iteration)")
+      help=f"the final polish stops when E_c <= X, rounds while growing when the energy "
+           f"settles (default {DS.DEFAULTS['tolerance']:g}; 0: every round runs all its iterations)")
     A("--optimize-every", type=int, metavar="K", help="optimize after every K new rows (default 1)")
     A("--sweeps", type=int, metavar="N",
       help=f"adjustment sweeps per new row, AGG and AAG (default {DS.DEFAULTS['sweeps']})")
@@ -129,7 +130,7 @@ def _fabricate_parser(sub):
     A("--every", type=int, default=1, metavar="K",
       help="keep every k-th polyline of each family (default 1)")
     A("--trim", metavar="SPEC", help="keep index ranges, e.g. V:2:30,U:3:20,W:-5:5")
-    A("--width", type=float, metavar="X", help="slat width, scene units (default: a quarter of the slat spacing)")
+    A("--width", type=float, metavar="X", help="slat width, scene units (default: a quarter of the tangential slats' spacing)")
     A("--thickness", type=float, metavar="X", help="slat thickness, scene units (default: width / 10)")
     A("--material", metavar="E,σ", help="E_GPa,sigma_MPa: Young's modulus and allowable stress")
     A("--unit-scale", type=float, default=1.0, metavar="S", help="metres per scene unit for the cut files (default 1)")
@@ -335,7 +336,8 @@ def main(argv=None) -> int:
             code = cmd_fabricate(args)
         else:
             code = cmd_evaluate(args)
-        sys.stdout.flush()  # here, so that a closed pipe is caught below, not at exit
+        if sys.stdout is not None:  # None: started with stdout closed (1>&-); print() skips it
+            sys.stdout.flush()  # here, so that a closed pipe is caught below, not at exit
         return code
     except BrokenPipeError:
         # stdout's reader went away (`evaluate ... | head`): no traceback; the

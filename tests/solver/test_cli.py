@@ -1066,6 +1066,18 @@ def test_a_closed_stdout_ends_quietly(tmp_path):
     assert p.stderr == ""
 
 
+def test_a_stdout_closed_at_start_is_no_crash(tmp_path):
+    """Started with stdout closed (``1>&-``), sys.stdout is None and the
+    final flush raised AttributeError (exit 1, a traceback)."""
+    web = tmp_path / "web.obj"
+    from solver import objio
+    from tests import analytic
+    objio.write_web_obj(web, analytic.cylinder_ggg(6, 8), "GGG")
+    p = subprocess.run(f'"{sys.executable}" -m solver evaluate "{web}" --json 1>&-', shell=True,
+                       cwd=ROOT, stderr=subprocess.PIPE, text=True, timeout=120)
+    assert (p.returncode, p.stderr) == (0, "")
+
+
 def test_evaluate_auto_takes_the_diagonal_design_and_fabricate_take(tmp_path):
     """A flat header-less web satisfies both diagonals to rounding: auto said
     "mirrored" (the raw lower E_c) where design --web, fabricate and Import
