@@ -5,9 +5,10 @@
   line's flags (``every``, ``width``, ``thickness``, ``material``, ``trim``,
   ``shift``). A property a caller *sets* overrides the web's
   ``obj.gridshell.fabrication`` settings; one left unset is taken from them.
-  So ``bpy.ops.gridshell.export_fabrication(directory=d, width=0)`` is the
-  command line's ``--width 0`` (an error), and the panel's button uses the
-  settings.
+  So ``bpy.ops.gridshell.export_fabrication(directory=d, width=0.02)`` is
+  the command line's ``--width 0.02``, and the panel's button uses the
+  settings. (Width and thickness have a minimum of 1e-6, which Blender
+  clamps to: a zero cannot be given, unlike ``--width 0``, an error.)
 * :func:`compute`: the web in world coordinates, full precision (exactly what
   Export Web OBJ writes), through :func:`solver.fabricate.fabricate` with the
   scene's unit scale. The normals are left to the solver (the auxiliary

@@ -92,8 +92,9 @@ class GridshellSettings(bpy.types.PropertyGroup):
     iterations: IntProperty(name="Iterations", default=20, min=0, soft_max=1000,
                             description="Solver iterations per optimization round (0: propagate only)")
     tolerance: FloatProperty(name="Tolerance", default=1e-5, min=0.0, precision=8, step=0.0001,
-                             description="Stop optimizing when E_c is at most this (0: run every "
-                                         "iteration)")
+                             description="The final polish stops when E_c is at most this, "
+                                         "rounds while growing when the energy settles (0: every "
+                                         "round runs all its iterations)")
     lambda_fair: _weight_props()["lambda_fair"]
     lambda_appro: _weight_props()["lambda_appro"]
     lambda_guide: _weight_props()["lambda_guide"]

@@ -119,8 +119,10 @@ class Guide:
     """A guide curve (paper §3.2, Eq. 17-18) steering one boundary column.
 
     points: (k, 3) polyline in input units; column: the web column it steers
-    (0 or n-1). Row 0's vertex of that column is pinned to points[0]; the
-    vertices of later rows are pulled to their closest point on the polyline.
+    (0 or n-1). Row 0's vertex of that column is pulled to points[0], the
+    vertices of later rows to their closest point on the polyline, all with
+    weight λ_guide (soft least-squares targets, not constraints); a vertex
+    whose closest point would lie beyond the guide's end is left free.
     """
 
     points: np.ndarray
@@ -286,7 +288,7 @@ class Solver:
             Y.append(self._to_internal(np.asarray(pos, float).reshape(-1, 3)))
             wts.append(np.full(ids.size, w))
             nrow += ids.size
-        if pb.guide is not None:  # row 0 of the guided column is pinned to g_0
+        if pb.guide is not None:  # row 0 of the guided column is pulled to g_0 (weight λ_guide)
             k = np.array([nrow])
             rows.append(k)
             cols.append(np.array([pb.guide.column]))
