@@ -12,6 +12,7 @@ import pytest
 from solver import InputError, Settings, WebSession, evaluate
 from solver import drag as DR
 from solver import web as W
+from solver import optimize as OPT
 from tests import analytic as an
 
 M, N = 11, 11
@@ -68,7 +69,7 @@ def test_pinned_vertex_stays_put():
     for k in range(1, 5):
         Q = d.move(p0 + 0.03 * k * radial(p0))
     moved = np.linalg.norm(Q.reshape(-1, 3)[pin] - P0.reshape(-1, 3)[pin])
-    assert moved < 1e-6 * W.bbd(P0)
+    assert moved < 1e-14 * W.bbd(P0), moved  # exactly held (the round trip through internal units rounds)
     assert np.linalg.norm(Q.reshape(-1, 3)[v] - p0) > 0.05
     # toggling: unpinned, the vertex is free again; pinning the dragged vertex is refused
     assert d.toggle_pin(pin) is False and d.toggle_pin(pin + 1) is True
@@ -198,8 +199,14 @@ def test_drag_step_function_and_session_method():
     assert isinstance(d, DR.Drag)
 
 
-def test_fast_target_update_matches_a_fresh_solver():
+@pytest.mark.parametrize("guided", [False, True])
+def test_fast_target_update_matches_a_fresh_solver(guided):
+    """With a guide (Live Guide webs) its row-0 pull is the linear term's last
+    row: the fast path wrote the target there once, and the dragged vertex
+    stayed while the guided corner went to the mouse."""
     s = session()
+    if guided:
+        s.guide = OPT.Guide(s.P[:, 0] + [0.003, -0.002, 0.004], 0)
     v = 5 * N + 5
     p0 = s.P.reshape(-1, 3)[v]
     d = DR.Drag(s, v)
@@ -210,6 +217,10 @@ def test_fast_target_update_matches_a_fresh_solver():
     d.solver.set_targets([v, v + 1], [t, p0])
     d.solver.set_targets([v], [t])  # slow path: rebuilt
     np.testing.assert_array_equal(Y_fast, d.solver.Y_lin)
+    # and the drag goes where the mouse is
+    d.move(p0 + 0.02)
+    q = s.P.reshape(-1, 3)[v]
+    assert np.linalg.norm(q - (p0 + 0.02)) < 0.5 * np.linalg.norm(p0 - (p0 + 0.02))
 
 
 # --------------------------------------------------------------- pick maths

@@ -108,14 +108,17 @@ def _sphere_latitudes(theta0=1.0, m=6, n=30):
     return th, np.stack([np.sin(T) * np.cos(PH), np.sin(T) * np.sin(PH), np.cos(T)], -1)
 
 
-def test_development_keeps_geodesic_curvature_and_arc_length():
+@pytest.mark.parametrize("theta0", [1.0, np.pi - 1.0])
+def test_development_keeps_geodesic_curvature_and_arc_length(theta0):
     """A latitude circle of the unit sphere (polar angle theta) has geodesic
     curvature cot(theta): its tangent ribbon unrolls into an arc of radius
-    tan(theta); the flat centre line keeps every edge length."""
-    th, S = _sphere_latitudes()
+    |tan(theta)|; the flat centre line keeps every edge length. Both
+    hemispheres: the deviation is unsigned (one that develops towards -y
+    was reported as about 0 when it took max(y), not max|y|)."""
+    th, S = _sphere_latitudes(theta0)
     fb = F.fabricate(S, "GGG", width=0.005, normals=S, check=False)
     s = next(x for x in fb.slats if x.id == "V03")
-    rho = np.tan(th[3])
+    rho = abs(np.tan(th[3]))
     L = np.linalg.norm(s.centre[-1] - s.centre[0])
     assert s.deviation == pytest.approx(rho - np.sqrt(rho ** 2 - (L / 2) ** 2), rel=3e-3)
     X = S[3, 1:-1]
@@ -126,8 +129,43 @@ def test_development_keeps_geodesic_curvature_and_arc_length():
     a, b = s.outline[:k], s.outline[::-1][:k]
     assert np.allclose(np.linalg.norm(b - a, axis=1), 0.005)
     assert np.allclose((a + b) / 2, s.centre)
+    # ... and square to the centre line's central tangent, not to one edge
+    r = (b - a) / np.linalg.norm(b - a, axis=1)[:, None]
+    t = s.centre[2:] - s.centre[:-2]
+    t /= np.linalg.norm(t, axis=1)[:, None]
+    assert np.abs(np.einsum("ij,ij->i", r[1:-1], t)).max() < 1e-9
     # the centre line curves towards the pole side consistently (one-signed)
     assert (np.sign(s.centre[1:-1, 1]) == np.sign(s.centre[k // 2, 1])).all()
+
+
+def test_node_marks_cross_the_slat_at_its_nodes():
+    """Each cut-sheet mark joins the outline's two edges square across the
+    centre line at the node's station: its midpoint is the flat centre
+    line's node point, its length the width (a mark joining a_p to b_(p+1)
+    was slanted and off the node, and no test looked)."""
+    th, S = _sphere_latitudes()
+    fb = F.fabricate(S, "GGG", width=0.005, normals=S, check=False, unit_scale=0.5)
+    mm = 500.0
+    items, _ = cutfiles.layout(fb)
+    assert sum(len(marks) for _, _, marks, _ in items) == sum(len(s.node_pos) for s in fb.slats) > 0
+    for s, O, marks, _ in items:
+        off = O[0] - s.outline[0] * mm  # the slat's placement on the sheet
+        assert np.allclose(O - s.outline * mm, off)
+        a, b = np.array([m[0] for m in marks]), np.array([m[1] for m in marks])
+        assert np.allclose((a + b) / 2 - off, s.centre[s.node_pos] * mm, rtol=0, atol=1e-6)
+        assert np.allclose(np.linalg.norm(b - a, axis=1), 0.005 * mm, rtol=0, atol=1e-6)
+
+
+def test_the_default_width_is_a_quarter_of_the_spacing():
+    """The documented defaults: width a quarter of the tangential slats'
+    spacing, thickness a tenth of the width."""
+    P = an.cylinder_ggg(12, 14)
+    for every in (1, 2):
+        fab = F.fabricate(P, "GGG", every=every, check=False)
+        spacing = F.slat_spacing(P, SL.kept_lines(12, 14, every), {}, every, ("V", "U", "W"))
+        assert fab.spacing == spacing and np.isfinite(spacing)
+        assert fab.width == pytest.approx(0.25 * spacing, rel=1e-12)
+        assert fab.thickness == pytest.approx(fab.width / 10, rel=1e-12)
 
 
 def test_upright_lamella_develops_with_the_normal_curvature():

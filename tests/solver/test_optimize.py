@@ -61,6 +61,39 @@ def guided_problem(P, kind):
     return problem(P, kind, targets=tgt, guide=OPT.Guide(G, 0))
 
 
+def test_guide_energy_is_eq_18_on_every_later_row():
+    """E_guide against a brute-force foot point on the guide polyline, for
+    rows 1..m-1 of the guided column (row 0 is the linear pull to the
+    guide's first point): 3 λ_guide |p - foot|^2 each, in the solver's units
+    (paper Eq. 18; the dense-system test takes its reference from the
+    solver's own guide terms, so a wrong weight or a skipped row passed)."""
+    P = web_of("GGG")
+    m, n, _ = P.shape
+    pb = guided_problem(P, "GGG")
+    s = OPT.Solver(pb, P, rule="gn")
+    assert np.array_equal(s.guide_ids, np.arange(1, m) * n)
+    G = s._to_internal(pb.guide.points)
+    X = s._to_internal(P.reshape(-1, 3))
+    total = 0.0
+    for r in range(1, m):
+        p = X[r * n]
+        best = np.inf
+        for a, b in zip(G[:-1], G[1:]):
+            t = np.clip(np.dot(p - a, b - a) / np.dot(b - a, b - a), 0.0, 1.0)
+            best = min(best, float(np.sum((p - (a + t * (b - a))) ** 2)))
+        total += best
+    w = pb.weights.guide * OPT.PAPER_EDGE ** 2
+    assert s._E["E_guide"] == pytest.approx(3 * w * total, rel=1e-10)
+    assert total > 0
+
+
+def test_min_iterations_is_a_count():
+    """rtol stops a run only once min_iterations iterations have run."""
+    P = perturbed(web_of("GGG"), 1e-3)
+    s = OPT.Solver(problem(P), P, rule="gn")
+    assert len(list(s.iterate(10, tolerance=0, rtol=1.0, min_iterations=3))) == 3
+
+
 # --------------------------------------------------------------------------- dense reference
 
 

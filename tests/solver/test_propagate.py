@@ -172,11 +172,14 @@ def test_aag_sweeps_make_the_new_row_geodesic():
         npr = unit(np.cross(q[J] - v[J], q[J] - v[J - 1]))
         return np.abs(np.einsum("ij,ij->i", np.cross(unit(q[J] - q[J - 1]), unit(q[J + 1] - q[J])), npr))
 
-    g = {sw: geo(PR.propagate_row(S, "AAG", sweeps=sw)) for sw in (0, 10, 20, 50)}
+    g = {sw: geo(PR.propagate_row(S, "AAG", sweeps=sw)) for sw in (0, 10, 20, 50, 1000)}
     rms = {sw: np.sqrt(np.mean(x ** 2)) for sw, x in g.items()}
     assert g[20].max() < 0.1 * g[0].max()
     assert rms[20] < 0.3 * rms[0]
     assert rms[50] < rms[20] < rms[10] < rms[0]
+    # where they converge is the condition's zero (a sweep that took n' from
+    # the wrong neighbour's edge converged to 3.4e-3, looking alike at 50)
+    assert rms[1000] < 1e-3
 
 
 # --------------------------------------------------------------------------- other side

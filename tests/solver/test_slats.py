@@ -29,6 +29,20 @@ def test_geodesic_slats_are_tangent_to_the_cylinder():
             assert np.allclose(np.linalg.norm(s.width_dir, axis=1), 1.0)
 
 
+def test_width_runs_square_to_the_central_tangent():
+    """On latitude circles of a sphere (not geodesics: the tangent turns
+    within the tangent plane) the width direction is n x t with t the
+    central chord; a one-sided edge tilts it by half a turn per edge, which
+    the cylinder's geodesics above hardly show."""
+    th = 1.0 + 0.02 * (np.arange(6) - 3)
+    T, PH = np.meshgrid(th, np.linspace(0, 1.2, 30), indexing="ij")
+    S = np.stack([np.sin(T) * np.cos(PH), np.sin(T) * np.sin(PH), np.cos(T)], -1)
+    s = next(x for x in SL.extract_slats(S, "GGG", width=0.005, normals=S)["V"] if x.id == "V03")
+    t = unit(s.centerline[2:] - s.centerline[:-2])
+    assert np.abs(np.sum(s.width_dir[1:-1] * t, axis=1)).max() < 1e-12
+    assert np.abs(np.sum(s.width_dir * S.reshape(-1, 3)[s.nodes], axis=1)).max() < 1e-12
+
+
 def test_asymptotic_lamellas_stand_normal_to_the_catenoid():
     m, n = 10, 12
     P = an.catenoid_aag(m, n)
