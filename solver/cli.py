@@ -132,7 +132,7 @@ def _fabricate_parser(sub):
     A("--trim", metavar="SPEC", help="keep index ranges, e.g. V:2:30,U:3:20,W:-5:5")
     A("--width", type=float, metavar="X", help="slat width, scene units (default: a quarter of the tangential slats' spacing)")
     A("--thickness", type=float, metavar="X", help="slat thickness, scene units (default: width / 10)")
-    A("--material", metavar="E,σ", help="E_GPa,sigma_MPa: Young's modulus and allowable stress")
+    A("--material", metavar="E,σ", help="Young's modulus E in GPa and allowable bending stress σ in MPa, e.g. 11,24")
     A("--unit-scale", type=float, default=1.0, metavar="S", help="metres per scene unit for the cut files (default 1)")
     A("--shift", type=str.upper, choices=("V", "U", "W"),
       help="shift this family by half a node spacing in the node schedule (paper §1)")
