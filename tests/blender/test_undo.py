@@ -110,3 +110,94 @@ def test_several_edit_mode_re_solves_undo_and_redo_one_by_one():
     assert np.abs(mesh_now(web) - first).max() <= 1e-6
     assert len(web["gridshell_state"]["appro_ids"]) == held0 + 1
     bpy.ops.object.mode_set(mode="OBJECT")
+
+
+def plain(value):
+    """An ID property (group, array or value) as plain Python data."""
+    if hasattr(value, "to_dict"):
+        return {k: plain(value[k]) for k in value.keys()}
+    if hasattr(value, "to_list"):
+        return value.to_list()
+    return value
+
+
+def web_snapshot(name):
+    """(mesh coordinates, stored state, shown results) of web ``name``."""
+    web = bpy.data.objects[name]
+    pg = web.gridshell
+    shown = (pg.rows, pg.cols, pg.E_c, pg.status, pg.warning, pg.iterations_done)
+    return coords(web), plain(web["gridshell_state"]), shown
+
+
+def test_undo_of_a_scripted_drag_gives_back_the_web_before_it():
+    """Drag Web Vertex without "UNDO" in bl_options pushed no undo step:
+    Ctrl+Z after a drag went back past the step before it (here the
+    Propagate: 6 rows again), and redo could not bring the drag back."""
+    web = build(curve=make_curve(), kind="GGG")
+    name = web.name
+    bpy.ops.ed.undo_push(message="built")
+    # True: push the operator's undo step, as a click does (scripts push none)
+    assert bpy.ops.gridshell.propagate("EXEC_DEFAULT", True, rows=1) == {"FINISHED"}
+    co0, st0, shown0 = web_snapshot(name)
+    assert shown0[0] == 7
+    v = 4 * 14 + 7
+    target = tuple(co0[v] + (0.0, 0.0, 0.05))
+    assert bpy.ops.gridshell.drag_vertex("EXEC_DEFAULT", True, vertex=v, target=target) == {"FINISHED"}
+    co1, st1, _ = web_snapshot(name)
+    assert np.abs(co1 - co0).max() > 1e-3 and st1 != st0
+    assert bpy.ops.ed.undo() == {"FINISHED"}
+    co, st, shown = web_snapshot(name)
+    np.testing.assert_array_equal(co, co0)
+    assert st == st0 and shown == shown0
+    assert bpy.ops.ed.redo() == {"FINISHED"}
+    co, st, _ = web_snapshot(name)
+    np.testing.assert_array_equal(co, co1)
+    assert st == st1
+
+
+def test_undo_of_trim_from_selection_gives_back_the_trim_before_it():
+    """Trim from Selection without "UNDO" pushed no undo step: Ctrl+Z went
+    back past the trim set before it (to no trim at all)."""
+    web = build(curve=make_curve(), kind="GGG")
+    name = web.name
+    bpy.ops.ed.undo_push(message="built")
+    web.gridshell.fabrication.trim = "V:0:3,U:1:12,W:-2:9"
+    bpy.ops.ed.undo_push(message="typed a trim")
+    co0, st0, _ = web_snapshot(name)
+    m, n = web.gridshell.rows, web.gridshell.cols
+    sel = np.zeros(m * n, dtype=bool)
+    sel[[1 * n + 2, 4 * n + 9, 2 * n + 5]] = True
+    web.data.vertices.foreach_set("select", sel)
+    assert bpy.ops.gridshell.fabrication_trim("EXEC_DEFAULT", True) == {"FINISHED"}
+    assert bpy.data.objects[name].gridshell.fabrication.trim == "V:1:4,U:2:9,W:1:5"
+    assert bpy.ops.ed.undo() == {"FINISHED"}
+    web = bpy.data.objects[name]
+    assert web.gridshell.fabrication.trim == "V:0:3,U:1:12,W:-2:9"
+    co, st, _ = web_snapshot(name)
+    np.testing.assert_array_equal(co, co0)
+    assert st == st0
+    assert bpy.ops.ed.redo() == {"FINISHED"}
+    assert bpy.data.objects[name].gridshell.fabrication.trim == "V:1:4,U:2:9,W:1:5"
+
+
+#: Operators that change nothing in the file: Save Design and Export Web OBJ
+#: only write a file, Add Preset only writes (or removes) a preset file in
+#: the user's scripts folder. (Export Fabrication writes files but also stores
+#: the directory and the report summary in the web's settings: it undoes.)
+NO_UNDO = {"save_design", "export_web", "preset_add"}
+#: Every other operator changes the file and must push an undo step.
+WITH_UNDO = {"build_web", "propagate", "optimize", "polish", "resolve", "resolve_edits", "reset",
+             "drag_vertex", "select_offending_faces", "extract_slats", "show_flat_slats",
+             "fabrication_trim", "export_fabrication", "import_web", "load_design"}
+
+
+def test_every_operator_that_changes_data_pushes_an_undo_step():
+    """An operator without "UNDO" in bl_options pushes no undo step: Ctrl+Z
+    after it undid it together with the step before (Drag Web Vertex and
+    Trim from Selection had lost it)."""
+    ops = {name[len("GRIDSHELL_OT_"):]: getattr(bpy.types, name)
+           for name in dir(bpy.types) if name.startswith("GRIDSHELL_OT_")}
+    # a new operator must be sorted into one of the two lists
+    assert set(ops) == WITH_UNDO | NO_UNDO
+    missing = sorted(n for n in WITH_UNDO if "UNDO" not in ops[n].bl_options)
+    assert missing == []
