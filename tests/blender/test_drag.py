@@ -892,3 +892,119 @@ def test_switching_live_guide_off_forgets_the_follow_ups_at_once():
     LG.STATE.more[web.name] = 3
     gs.live_guide = False  # the property's update callback
     assert not LG.STATE.more and web.gridshell.status == "live guide"
+
+
+# ---------------------------------------------------------------------------
+# mutation-pass tests: pins in Re-solve Keeping Edits, Live Guide's busy
+# state and slider order, the DragTool's A key and pick radius
+# ---------------------------------------------------------------------------
+
+def test_resolve_edits_holds_the_stored_pins():
+    """Re-solve Keeping Edits ignored the pins stored on the web
+    (``gridshell_pins``): a pinned vertex next to the edit moved with it."""
+    web = build(curve=make_curve(), kind="GGG")
+    pin = 4 * 14 + 9
+    mod("drag_vertex").store_pins(web, [pin])
+    before = co32(web).reshape(-1, 3).copy()
+    web.data.vertices[V].co = web_array(web).reshape(-1, 3)[V] + (0.0, 0.0, 0.12)
+    assert bpy.ops.gridshell.resolve_edits(iterations=10) == {"FINISHED"}
+    after = co32(web).reshape(-1, 3)
+    assert np.array_equal(after[pin], before[pin])
+    assert np.abs(after[V + 14] - before[V + 14]).max() > 1e-3  # the web did follow the edit
+    check_consistent(web, 6)
+
+
+def test_live_guide_waits_while_the_web_is_in_edit_mode(guided, no_handler):
+    """With the web in Edit Mode, Live Guide re-solved it under the user's
+    edit (Edit Mode's mesh overwrites it on leaving): it must answer 'busy'
+    and leave the web, then follow once back in Object Mode."""
+    LG = no_handler
+    web, g = guided
+    state = LG.LiveState()
+    bpy.context.scene.gridshell.live_guide = True
+    assert live(LG, state, 100.0)[0] == "unchanged"
+    st = web["gridshell_state"]
+    P, G = stored_P(web).copy(), np.array(st["guide_points"].to_list())
+    bpy.context.view_layer.objects.active = web
+    bpy.ops.object.mode_set(mode="EDIT")
+    try:
+        g.data.splines[0].points[3].co = (0.86, -0.76, 0.4, 1.0)
+        assert live(LG, state, 200.0) == ("busy", "")
+        st = web["gridshell_state"]
+        assert np.array_equal(stored_P(web), P)
+        assert np.array_equal(np.array(st["guide_points"].to_list()), G)
+    finally:
+        bpy.ops.object.mode_set(mode="OBJECT")
+    assert live(LG, state, 300.0)[0] == "solved"
+
+
+def test_live_guide_aligns_with_angle_and_rotation_as_resolve_does(no_handler):
+    """Live Guide passed Guide Angle as the rotation and Guide Rotation as the
+    angle: with Angle 10° and Rotation 0° its guide differed from the one
+    Re-solve aligns with the same sliders."""
+    LG = no_handler
+    gs = bpy.context.scene.gridshell
+    a = build(curve=make_curve("A"), guide=make_curve("GA", pts=GUIDE), kind="AGG")
+    b = build(curve=make_curve("B"), guide=make_curve("GB", pts=GUIDE), kind="AGG")
+    assert np.array_equal(stored_P(a), stored_P(b))
+    G_built = np.array(b["gridshell_state"]["guide_points"].to_list())
+    vl = bpy.context.view_layer
+    state = LG.LiveState()
+    gs.live_guide = True
+    vl.objects.active = a
+    assert live(LG, state, 100.0)[0] == "unchanged"
+    gs.guide_angle, gs.guide_rotation = 10.0, 0.0
+    assert live(LG, state, 200.0)[0] == "solved"
+    gs.live_guide = False
+    vl.objects.active = b
+    assert bpy.ops.gridshell.resolve() == {"FINISHED"}
+    ga = np.array(a["gridshell_state"]["guide_points"].to_list())
+    gb = np.array(b["gridshell_state"]["guide_points"].to_list())
+    L = float(a["gridshell_state"]["L"])
+    assert ga.shape == gb.shape and np.abs(ga - gb).max() <= 1e-9 * L
+    assert np.abs(gb - G_built).max() > 1e-3  # the sliders did realign it
+
+
+def _tool(web, **kw):
+    DL = mod("drag_logic")
+    _, _, region, rv3d = view3d()
+    session = mod("webstate").load_session(web)
+    M = mod("drag_vertex").local_matrix(rv3d, web)
+    return DL, DL.DragTool(session, M, (region.width, region.height), **kw)
+
+
+def test_the_a_key_mid_drag_switches_the_solvers_approximation():
+    """The A key during a drag switched the tool's flag and the header text,
+    but not the running solver: the first strip stayed held to its targets."""
+    DR = sys.modules[f"{MODULE}.solver.drag"]
+    web = build(curve=make_curve(), kind="GGG")
+    DL, tool = _tool(web, approximate=True, iterations=3)
+    x, y = screen_xy(web, 14 + 6)  # row 1: the first strip's approximation pulls on it
+    assert tool.handle("LEFTMOUSE", "PRESS", mouse=(x, y)) == DL.STARTED
+    v = tool.vertex
+    assert tool.handle("A", "PRESS") == DL.APPROX
+    assert tool.approximate is False and tool.drag.approximate is False
+    mouse = (x + 25.0, y + 15.0)
+    target = tool.target(mouse)
+    assert tool.handle("MOUSEMOVE", mouse=mouse) == DL.MOVED
+    ref_session = mod("webstate").load_session(web)  # the web itself is untouched by the tool
+    ref = DR.Drag(ref_session, v, [], approximate=False, iterations=3)
+    ref.move(target)
+    L = float(ref_session.L)
+    assert np.abs(tool.session.P - ref_session.P).max() <= 1e-9 * max(L, 1.0)
+    on = DR.Drag(mod("webstate").load_session(web), v, [], approximate=True, iterations=3)
+    assert np.abs(on.move(target) - ref_session.P).max() > 1e-6  # the switch matters here
+
+
+def test_pick_radius_zero_means_any_distance():
+    """Pick Radius 0 is documented as "any distance": it picked nothing (only
+    vertices within 0 pixels counted), so a click off the web never dragged."""
+    DR = sys.modules[f"{MODULE}.solver.drag"]
+    web = build(curve=make_curve(), kind="GGG")
+    far = (-4000.0, -3000.0)
+    for radius in (0, 0.0, None):
+        _, tool = _tool(web, radius=radius)
+        want = DR.pick_vertex(tool.session.P, tool.matrix, tool.region_size, far, None)
+        assert want is not None and tool.pick(far) == want, radius
+    _, tool = _tool(web, radius=5.0)
+    assert tool.pick(far) is None

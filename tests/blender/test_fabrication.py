@@ -437,3 +437,82 @@ def test_no_active_web_is_one_clear_error_wherever_an_operator_meets_it():
                  lambda: ops.fabrication_common.settings(None)):
         with pytest.raises(err, match="no active Gridshell web: select one"):
             call()
+
+
+def test_a_thickness_override_alone_is_used_and_a_width_alone_leaves_the_thickness(tmp_path):
+    """The operator's thickness override was taken only when a width was given
+    too: ``thickness=0.008`` alone cut the auto thickness, and ``width=0.02``
+    alone replaced the web's auto thickness (width / 10) by the operator's
+    default 0.005."""
+    web_of("GGG")
+    reps = {}
+    for key, kw in (("plain", {}), ("t", {"thickness": 0.008}), ("w", {"width": 0.02})):
+        assert bpy.ops.gridshell.export_fabrication(directory=str(tmp_path / key), **kw) == {"FINISHED"}
+        reps[key] = json.loads((tmp_path / key / "report.json").read_text())
+    plain = reps["plain"]
+    assert plain["thickness"] == pytest.approx(plain["width"] / 10.0, rel=1e-9)  # the CLI's default
+    assert reps["t"]["thickness"] == pytest.approx(0.008, rel=1e-6)
+    assert reps["t"]["width"] == pytest.approx(plain["width"], rel=1e-12)  # the auto width stays
+    assert reps["w"]["width"] == pytest.approx(0.02, rel=1e-6)
+    assert reps["w"]["thickness"] == pytest.approx(0.002, rel=1e-6)  # auto: width / 10
+
+
+def test_flat_slats_stress_colour_is_stress_over_the_allowable():
+    """The colour of a flat slat vertex was its stress scaled by Young's
+    modulus, not by the allowable stress: red did not mean "over the
+    allowable"."""
+    web = web_of("AGG")
+    fab = web.gridshell.fabrication
+    fab.use_material, fab.youngs_modulus, fab.allowable_stress = True, 11.0, 30.0
+    assert bpy.ops.gridshell.show_flat_slats() == {"FINISHED"}
+    webmesh = addon().operators.webmesh
+    for obj in bpy.data.collections[f"{web.name} Flat Slats"].objects:
+        me = obj.data
+        stress = attribute(me, STRESS_ATTR)
+        rgba = np.zeros(len(me.vertices) * 4)
+        me.color_attributes["gridshell_stress_color"].data.foreach_get("color", rgba)
+        want = webmesh.error_colors(stress / 30.0, top=1.0)
+        assert np.abs(rgba.reshape(-1, 4) - want).max() < 1e-6, obj.name
+        assert (stress < 30.0).any() and (stress > 0).any()  # not all clipped at red
+
+
+def test_flat_slat_node_flags_mark_every_node(tmp_path):
+    """The gridshell_node flags of the flat slats missed each slat's first
+    node (a cut sheet's first drilling mark unflagged)."""
+    web = web_of("GGG")
+    web.gridshell.fabrication.every = 2
+    assert bpy.ops.gridshell.show_flat_slats() == {"FINISHED"}
+    assert bpy.ops.gridshell.export_fabrication(directory=str(tmp_path / "out")) == {"FINISHED"}
+    rep = json.loads((tmp_path / "out" / "report.json").read_text())
+    nodes_of = {s["slat"]: s["nodes"] for s in rep["slats"]}
+    for obj in bpy.data.collections[f"{web.name} Flat Slats"].objects:
+        node = attribute(obj.data, "gridshell_node").astype(bool)
+        slat_face = attribute(obj.data, "gridshell_slat").astype(int)
+        off = 0
+        for i, sid in enumerate(obj["gridshell_slat_ids"].split()):
+            k = int((slat_face == i).sum()) + 1
+            assert int(node[off:off + 2 * k].sum()) == 2 * nodes_of[sid], (obj.name, sid)
+            off += 2 * k
+        assert off == len(node)
+
+
+def test_extract_slats_default_width_is_a_quarter_of_v0s_mean_edge():
+    """Extract Slats with no width (0) must use a quarter of V_0's mean edge
+    length of the web in world coordinates; a mutant took another row or
+    factor and the preview's ribbons disagreed with the documented default."""
+    web = web_of("GGG")
+    web.location, web.scale = (1.0, -0.5, 0.25), (1.5, 1.5, 1.5)
+    bpy.context.view_layer.update()
+    Pw = addon().operators.export_web.web_positions(web)
+    width = 0.25 * solver().web.reference_length(Pw[0])
+    ref = solver().slats.extract_slats(Pw, "GGG", width=width)
+    assert bpy.ops.gridshell.extract_slats() == {"FINISHED"}
+    for fam in ("V", "U", "W"):
+        if not ref[fam]:
+            continue
+        obj = bpy.data.objects[f"{web.name} Slats {fam}"]
+        want = np.concatenate([s.vertices for s in ref[fam]])
+        X = coords(obj)
+        M = np.array(obj.matrix_world)
+        Xw = X @ M[:3, :3].T + M[:3, 3]
+        assert Xw.shape == want.shape and np.abs(Xw - want).max() < 1e-5, fam

@@ -383,3 +383,38 @@ def test_build_web_says_when_it_polishes():
     assert rows and polish and texts.index(polish[0]) > texts.index(rows[-1])
     assert "Build Web: polishing, iteration" in polish[-1]
     job.cancel()
+
+
+def _drag_event(type_, value="NOTHING", x=0.0, y=0.0):
+    return SimpleNamespace(type=type_, value=value, mouse_region_x=x, mouse_region_y=y,
+                           shift=False, ctrl=False, alt=False, oskey=False)
+
+
+def test_an_interactive_drag_does_not_move_the_reset_point():
+    """The modal drag's commit stored the web as a new Reset point: Reset
+    after a mouse drag brought back the dragged web, not the built one."""
+    from bpy_extras import view3d_utils
+
+    web = build(curve=make_curve(), kind="GGG")
+    st = web["gridshell_state"]
+    P0 = np.array(st["P"].to_list())
+    appro0 = np.array(st["appro_pos"].to_list())
+    v = 4 * 14 + 7
+    _, _, region, rv3d = view3d()
+    p = view3d_utils.location_3d_to_region_2d(region, rv3d, web.matrix_world @ web.data.vertices[v].co)
+    x, y = float(p.x), float(p.y)
+    op = ReportingStandIn(approximate=True, iterations=3, radius=60.0, vertex=-1, target=(0.0, 0.0, 0.0))
+    cls = bpy.types.GRIDSHELL_OT_drag_vertex
+    events = [_drag_event("MOUSEMOVE", x=x + 8 * k, y=y + 5 * k) for k in range(1, 4)]
+    events.append(_drag_event("LEFTMOUSE", "RELEASE", x + 24, y + 15))
+    with view3d_override():
+        res = [ops_module("drag_vertex").begin(op, bpy.context, _drag_event("LEFTMOUSE", "PRESS", x, y))]
+        for e in events:
+            res.append(cls.modal(op, bpy.context, e))
+    assert res[-1] == {"FINISHED"} and res[:-1] == [{"RUNNING_MODAL"}] * 4, op.reports
+    assert np.abs(np.array(web["gridshell_state"]["P"].to_list()) - P0).max() > 1e-3  # it dragged
+    assert bpy.ops.gridshell.reset() == {"FINISHED"}
+    st = web["gridshell_state"]
+    assert np.array_equal(np.array(st["P"].to_list()), P0)
+    assert np.array_equal(np.array(st["appro_pos"].to_list()), appro0)
+    check_consistent(web, 6)

@@ -560,3 +560,27 @@ def test_a_curve_emptied_by_its_modifier_is_refused_even_when_eye_hidden():
         configure(curve=cu, kind="GGG")
         with pytest.raises(RuntimeError, match="is empty"):
             bpy.ops.gridshell.build_web()
+
+
+def test_the_reset_point_keeps_the_approximation_targets():
+    """The reset point's approximation positions were stored as the first
+    entries of P instead of the approximation targets: Reset (after a drag
+    had grown the set) then pulled V_0 towards other vertices' places."""
+    web = build(curve=make_curve(), kind="GGG")
+    st = web["gridshell_state"]
+    assert int(st["reset_has_appro"]) == 1
+    assert list(st["reset_appro_ids"]) == list(st["appro_ids"])
+    assert np.array_equal(np.array(st["reset_appro_pos"].to_list()), np.array(st["appro_pos"].to_list()))
+    session = sys.modules[f"{MODULE}.operators.webstate"].load_session(web, reset=True)
+    assert np.array_equal(np.asarray(session.appro_pos).reshape(-1),
+                          np.array(st["appro_pos"].to_list()))
+    # and after a drag grew the set, Reset goes back to the built targets
+    appro_ids, appro_pos = list(st["appro_ids"]), np.array(st["appro_pos"].to_list())
+    v = 3 * 14 + 7
+    target = tuple(web_array(web).reshape(-1, 3)[v] + (0.0, 0.0, 0.08))
+    assert bpy.ops.gridshell.drag_vertex(vertex=v, target=target) == {"FINISHED"}
+    assert v in list(web["gridshell_state"]["appro_ids"])
+    assert bpy.ops.gridshell.reset() == {"FINISHED"}
+    st = web["gridshell_state"]
+    assert list(st["appro_ids"]) == appro_ids
+    assert np.array_equal(np.array(st["appro_pos"].to_list()), appro_pos)
