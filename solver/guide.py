@@ -60,7 +60,8 @@ def align_guide(G, V0, kind: str, angle: float = 0.0, rotation: float = 0.0):
     """Move G to the end of V_0 nearer to G's first point and rotate it there.
 
     G: (k, 3) guide polyline, V0: (n, 3) first curve, kind: 'AGG' or 'GGG',
-    angle, rotation in degrees. Returns the aligned (k, 3) polyline.
+    angle, rotation in degrees (the rotation right-handed about the turned
+    first edge's direction). Returns the aligned (k, 3) polyline.
     """
     G = np.asarray(G, float)
     V0 = np.asarray(V0, float)

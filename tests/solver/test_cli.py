@@ -953,6 +953,18 @@ def test_ctrl_c_while_threadpoolctl_looks_for_blas_is_an_interrupt(monkeypatch):
     assert done == [True]  # made to the end, the interrupt after it
 
 
+def test_ctrl_c_during_a_command_is_exit_130(monkeypatch, capsys):
+    """An interrupt after the import (in the work itself) is main()'s to
+    word: exit 130 and one line, not 1."""
+    from solver import cli
+
+    def interrupted(args):
+        raise KeyboardInterrupt
+    monkeypatch.setattr(cli, "cmd_evaluate", interrupted)
+    assert cli.main(["evaluate", "w.obj"]) == 130
+    assert capsys.readouterr().err.strip() == "error: interrupted"
+
+
 def test_ctrl_c_on_the_command_line_is_one_line():
     """The same through a real signal (a smoke test: where the signal lands
     depends on the machine's speed)."""

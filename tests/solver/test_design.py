@@ -455,6 +455,10 @@ def test_align_guide_places_and_turns_the_guide_rigidly():
     A0, A1 = GD.align_guide(G, C, "AGG", 70.0, 0.0), GD.align_guide(G, C, "AGG", 70.0, 90.0)
     np.testing.assert_allclose(A1[:2], A0[:2], atol=1e-12)
     assert np.linalg.norm(A1[2:] - A0[2:], axis=1).max() > 0.1 * W.reference_length(C)
+    # right-handed about the first edge's direction a: +90° takes v to a x v + (a . v) a
+    a = (A0[1] - A0[0]) / np.linalg.norm(A0[1] - A0[0])
+    v = A0 - A0[0]
+    np.testing.assert_allclose(A1 - A1[0], np.cross(a, v) + np.outer(v @ a, a), atol=1e-12)
 
 
 def test_strip_input_takes_the_guide_alignment():
@@ -738,3 +742,20 @@ def test_api_misuse_gets_input_errors():
                       (dict(thickness=True), "slat thickness must be a positive number, not True")):
         with pytest.raises(InputError, match=words):
             F.fabricate(P, "GGG", check=False, **kw)
+
+
+def test_clearly_mirrored_needs_the_margin_and_the_floor():
+    """design.clearly_mirrored, the one rule design, evaluate and fabricate
+    use: mirrored only when its E_c is below half the main one's and the main
+    one's is above MIRROR_FLOOR (the test through a plane depended on
+    rounding luck to tell a changed margin or floor)."""
+    from types import SimpleNamespace as NS
+
+    def ev(mirrored, main):
+        return NS(diagonal="mirrored", E_c=mirrored, E_c_other_diagonal=main)
+    assert DS.clearly_mirrored(ev(0.4, 1.0))
+    assert not DS.clearly_mirrored(ev(0.6, 1.0))  # lower, but not by the margin
+    assert not DS.clearly_mirrored(ev(1e-14, 5e-13))  # both hold: rounding, not a diagonal
+    assert DS.clearly_mirrored(ev(1e-14, 5e-12))
+    assert not DS.clearly_mirrored(NS(diagonal="main", E_c=0.1, E_c_other_diagonal=1.0))
+    assert not DS.clearly_mirrored(NS(diagonal="mirrored", E_c=0.1, E_c_other_diagonal=None))

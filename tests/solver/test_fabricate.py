@@ -16,6 +16,7 @@ from solver import fabricate as F
 from solver import meshcheck as M
 from solver import objio
 from solver import slats as SL
+from solver import web as W
 from solver.errors import InputError
 from tests import analytic as an
 
@@ -138,7 +139,7 @@ def test_development_keeps_geodesic_curvature_and_arc_length(theta0):
     assert (np.sign(s.centre[1:-1, 1]) == np.sign(s.centre[k // 2, 1])).all()
 
 
-def test_node_marks_cross_the_slat_at_its_nodes():
+def test_node_marks_cross_the_slat_at_its_nodes(tmp_path):
     """Each cut-sheet mark joins the outline's two edges square across the
     centre line at the node's station: its midpoint is the flat centre
     line's node point, its length the width (a mark joining a_p to b_(p+1)
@@ -154,6 +155,11 @@ def test_node_marks_cross_the_slat_at_its_nodes():
         a, b = np.array([m[0] for m in marks]), np.array([m[1] for m in marks])
         assert np.allclose((a + b) / 2 - off, s.centre[s.node_pos] * mm, rtol=0, atol=1e-6)
         assert np.allclose(np.linalg.norm(b - a, axis=1), 0.005 * mm, rtol=0, atol=1e-6)
+    # the DXF's NODES lines are these marks, both ends (its y is up too)
+    (tmp_path / "s.dxf").write_text(cutfiles.slats_dxf(fb))
+    _, lines, _ = read_dxf(tmp_path / "s.dxf")
+    marks = [m for _, _, ms, _ in items for m in ms]
+    assert np.allclose(np.array(lines), np.array(marks), rtol=0, atol=2e-6)
 
 
 def test_the_default_width_is_a_quarter_of_the_spacing():
@@ -683,6 +689,30 @@ def test_the_node_schedule_is_vectorized():
     k = len(fab.nodes)
     assert python_lines(lambda: F._shift_stations(P, fab.slats, fab.nodes, "U", 1)) < 150 * k
     assert python_lines(lambda: F._nodes(P, N, fab.slats)) < 40 * k
+
+
+def test_node_angles_next_to_the_boundary_use_central_chords():
+    """Nodes on the last inner row and column against angles computed here
+    from the web's central chords in the tangent plane: a forward test that
+    took the boundary row for missing gave one-sided tangents there."""
+    P = an.catenoid_aag(20, 23)
+    m, n, _ = P.shape
+    fab = F.fabricate(P, "AAG", every=1, width=0.002, check=False)
+    N = SL.inner_normals(P, "AAG", None)
+    edge = [nd for nd in fab.nodes if (nd.r == m - 2 or nd.c == n - 2) and len(nd.angles) == 3]
+    assert len(edge) > 20
+
+    def chord(r, c, dr, dc, nrm):
+        t = P[r + dr, c + dc] - P[r - dr, c - dc]
+        t = t - np.dot(t, nrm) * nrm
+        return t / np.linalg.norm(t)
+
+    def ang(a, b):
+        return np.degrees(np.arccos(np.clip(np.dot(a, b), -1.0, 1.0)))
+    for nd in edge:
+        nrm = N[nd.r, nd.c]
+        tv, tw, tu = (chord(nd.r, nd.c, *W.STEP[f], nrm) for f in "VWU")  # the node's V, W, U order
+        assert nd.angles == pytest.approx([ang(tv, tw), ang(tw, tu), ang(tu, -tv)], abs=1e-9)
 
 
 def test_a_nodes_angles_do_not_depend_on_where_its_slats_end():

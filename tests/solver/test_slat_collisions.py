@@ -290,3 +290,19 @@ def test_a_trims_edge_slat_counts_for_the_spacing(cylinder):
     with pytest.raises(InputError, match="spacing"):
         F.fabricate(P, "GGG", every=3, trim="V:3:35", width=1.01 * sp_all)
     F.fabricate(P, "GGG", every=3, trim="V:3:35", width=0.9 * sp_all)
+
+
+def test_stacked_ribbons_closer_than_the_tolerance_are_found():
+    """Two parallel ribbons lying one above the other, 0.5 tol apart and
+    sharing no node: the plane-separation early out dropped its margin and
+    culled them as separated, so the collision went unreported."""
+    import dataclasses
+
+    P, N = an.plane_web(8, 10), an.plane_web_normals(8, 10)
+    tol = 0.01 * W.reference_length(P[0])
+    lo = next(s for s in SL.extract_slats(P, "GGG", width=0.1, normals=N)["V"] if s.id == "V03")
+    up = next(s for s in SL.extract_slats(P + 0.5 * tol * N, "GGG", width=0.1, normals=N)["V"]
+              if s.id == "V03")
+    up = dataclasses.replace(up, id="V90", nodes=up.nodes + 10_000)  # another slat, no shared node
+    assert _pairs(M.slat_collisions([lo, up], tol=tol)) == {frozenset(("V03", "V90"))}
+    assert M.slat_collisions([lo, up], tol=0.4 * tol) == []
