@@ -218,3 +218,70 @@ def test_isometric_step_is_the_exact_gauss_newton_step():
     np.testing.assert_allclose(dp, ref, rtol=1e-7, atol=1e-9 * np.abs(ref).max())
     with pytest.raises(ValueError):
         ISO.IsoSolver(pb, P, fair_hessian="diagonal")
+
+
+def test_iso_deviation_entries_by_hand():
+    """Each entry is max |value - ref| / scale over the quads: L02 and L13
+    against their own reference squared length, D against |L02| |L13| of the
+    reference (sqrt of the product of the squared lengths). With D scaled by
+    the first diagonal's squared length alone the entry was off wherever the
+    two diagonals differ in length."""
+    Pr = an.sphere_ggg(5, 6, h=0.15)
+    P = Pr + np.random.default_rng(4).normal(scale=0.01, size=Pr.shape)
+    q = W.quad_faces(5, 6)
+    f = lambda X: (X.reshape(-1, 3)[q[:, 0]] - X.reshape(-1, 3)[q[:, 2]],
+                   X.reshape(-1, 3)[q[:, 1]] - X.reshape(-1, 3)[q[:, 3]])
+    a, b = f(P)
+    ar, br = f(Pr)
+    l0r, l1r = (ar * ar).sum(1), (br * br).sum(1)
+    assert np.abs(l0r / l1r - 1).max() > 0.1  # diagonals of different lengths
+    want = {"L02": np.max(np.abs((a * a).sum(1) - l0r) / l0r),
+            "L13": np.max(np.abs((b * b).sum(1) - l1r) / l1r),
+            "D": np.max(np.abs((a * b).sum(1) - (ar * br).sum(1))
+                        / (np.linalg.norm(ar, axis=1) * np.linalg.norm(br, axis=1)))}
+    got = ISO.iso_deviation(P, Pr)
+    assert set(got) == set(want) and want["D"] > 1e-3
+    for k in want:
+        assert got[k] == pytest.approx(want[k], rel=1e-12, abs=0.0), k
+    # the IsoSolver's own report (internal units) agrees
+    s = ISO.IsoSolver(OPT.Problem("GGG", 5, 6, W.reference_length(Pr[0])), Pr)
+    for k, v in s.iso_deviation(P).items():
+        assert v == pytest.approx(want[k], rel=1e-9, abs=0.0), k
+
+
+def test_polish_reports_its_own_iterations():
+    """The report's ``iterations`` counted the session's earlier iterations
+    too (here 3 from an Optimize before the polish)."""
+    P = an.cylinder_ggg(7, 8, H)
+    P = P + np.random.default_rng(2).normal(scale=2e-3, size=P.shape)
+    s = WebSession(P, Settings(kind="GGG"), np.arange(8), P[0].copy())
+    assert len(s.optimize(3, tolerance=0.0, rtol=0.0)) == 3
+    rep = {}
+    recs = list(ISO.polish_steps(s, 4, tolerance=0.0, report=rep))
+    assert len(recs) >= 1 and s.iterations == 3 + len(recs)
+    assert rep["iterations"] == len(recs)
+
+
+def test_polish_starts_from_fresh_auxiliaries():
+    """Polish starts from auxiliaries fitted to the web it polishes. After a
+    (non-isometric) drag the session holds the drag's auxiliaries (E_c 2.9e-5
+    with them, 1.1e-7 with fresh ones); kept, the polish's first step started
+    from them and ended elsewhere."""
+    P = an.cylinder_ggg(M, N, H)
+    s = WebSession(P, Settings(kind="GGG", weights=Weights(fair=2e-3)), np.arange(N), P[0].copy())
+    centre, v = (M // 2) * N + N // 2, (M - 2) * N + (N - 2)
+    d = DR.Drag(s, v, [centre], approximate=False)
+    for R in np.linspace(1.0, 0.9, 4)[1:]:
+        d.move(bent(R).reshape(-1, 3)[v])
+    d.commit()
+    assert s.aux is not None  # the drag's
+    P0, stale = s.P.copy(), s.aux.copy()
+    s.aux = None
+    fresh = s._aux_for_size()
+    s.aux = stale
+    ref = OPT.Solver(s.problem(), P0, fresh, rule="lm")
+    assert OPT.Solver(s.problem(), P0, stale.copy(), rule="lm")._E["E_c"] > 10 * ref._E["E_c"]
+    want = ref.step()["E_c"]
+    recs = list(ISO.polish_steps(s, 1, tolerance=0.0))
+    assert len(recs) == 1
+    assert recs[0]["E_c"] == pytest.approx(want, rel=1e-9, abs=0.0)  # E_c ~ 3.5e-9

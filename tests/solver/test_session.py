@@ -261,3 +261,110 @@ def test_growth_closed_at_its_stop_keeps_the_stopped_web():
     assert f"kept the {kept.shape[0]} rows" in s.stopped
     g.close()
     np.testing.assert_array_equal(s.P, kept)
+
+
+def _exact_session(iterations=0, **extra):
+    """cylinder_ggg(3, 12) as a session (principal normals: exact growth)."""
+    P = analytic.cylinder_ggg(3, 12, h=0.1)
+    s, _ = DS.build_session(DS.normalize({"kind": "GGG", "web": P, "rows": 3,
+                                          "iterations": iterations, **extra}))
+    s.settings.ggg_normal = "principal"
+    return s
+
+
+def _faults(monkeypatch, s, results):
+    """Make the session's fault checks return ``results`` in turn; returns
+    the list of web sizes each check saw."""
+    it, seen = iter(results), []
+
+    def fault():
+        seen.append(s.shape[0])
+        return next(it)
+
+    monkeypatch.setattr(s, "_inner_fault", fault)
+    return seen
+
+
+def test_a_fold_first_seen_at_the_last_check_stops_growth(monkeypatch):
+    """A fold is forgiven once, unless the check that sees it is the last
+    one: with only the suspect flag deciding, a fold first seen at the end
+    of growth was kept and ``stopped`` stayed None."""
+    s = _exact_session()
+    seen = _faults(monkeypatch, s, [None, None, "the web folds over near row 8 (quad 70 is flipped)"])
+    sizes = {}
+    events = []
+    for ev in s.grow_steps(6):
+        events.append(ev)
+        if ev[0] == "check":
+            sizes[ev[1]] = s.P.copy()
+    assert seen == [5, 7, 9]  # a check every second row and at the end
+    assert events[-1][0] == "stopped" and s.stopped is not None
+    assert "at 9 rows the web folds over" in s.stopped
+    assert "kept the 7 rows of the last clean check" in s.stopped
+    assert s.shape == (7, 12)
+    np.testing.assert_array_equal(s.P, sizes[7])
+
+
+def test_a_fold_forgiven_once_is_forgotten_after_a_clean_check(monkeypatch):
+    """A one-off fold that the next rounds smooth out is forgiven; after a
+    clean check the next one-off fold must be forgiven too. Without resetting
+    the suspicion at a clean check, growth stopped at the second one-off
+    fold, although no fold was ever seen at two checks in a row."""
+    s = _exact_session()
+    seen = _faults(monkeypatch, s, ["f", None, "f", None, None])
+    events = list(s.grow_steps(10))
+    assert seen == [5, 7, 9, 11, 13]
+    assert s.stopped is None and all(e[0] != "stopped" for e in events)
+    assert s.shape == (13, 12)
+
+
+def test_inner_quads_exclude_the_last_quad_row():
+    """The last quad row (m - 2) touches the last row of vertices: a fold
+    there is on the boundary. With ``r < m - 1`` it counted as inner and
+    stopped growth."""
+    from solver.session import _inner_pairs, _inner_quads, _is_inner
+    m, n = 6, 7  # quads (r, c) = divmod(q, 6); quad rows 0..4, inner rows 1..3
+    last_row = np.arange(4 * 6, 5 * 6)  # 24..29
+    assert not _is_inner(last_row, m, n).any()
+    np.testing.assert_array_equal(_inner_quads([8, 20, 26, 27], m, n), [8, 20])
+    np.testing.assert_array_equal(_inner_quads(np.arange(30), m, n),
+                                  [q for q in range(30) if q // 6 in (1, 2, 3) and q % 6 in (1, 2, 3, 4)])
+    np.testing.assert_array_equal(_inner_pairs([[8, 26], [20, 21], [27, 9]], m, n), [[20, 21]])
+
+
+def test_growth_without_a_tolerance_runs_every_iteration():
+    """Tolerance 0 means: run the full iteration count. The growth rounds'
+    energy-settling stop (GROW_RTOL) stayed on, and each round stopped after
+    7 of 10 iterations on this web."""
+    s = _exact_session(iterations=10, tolerance=0.0)
+    assert s.settings.tolerance == 0.0
+    list(s.grow_steps(3))
+    from collections import Counter
+    assert Counter(r["rows"] for r in s.history) == {4: 10, 5: 10, 6: 10}
+
+
+def test_an_optimize_round_keeps_the_best_state_not_the_last_iterate(monkeypatch):
+    """However a round ends, the session takes the solver's best state
+    (positions and auxiliaries). Taking the last iterate kept a state worse
+    than one the round had seen (GN iterates may rise)."""
+    from solver import optimize as OPT
+
+    s = _exact_session()
+    s.P = s.P + np.random.default_rng(0).normal(scale=1e-3, size=s.P.shape)
+    made = []
+    original = OPT.Solver.iterate
+
+    def iterate(self, *a, **k):
+        made.append(self)
+        yield from original(self, *a, **k)
+        # after the last record: the current state goes bad
+        self.X = self.X + 0.05
+        self.aux = self.aux + 0.05
+
+    monkeypatch.setattr(OPT.Solver, "iterate", iterate)
+    recs = s.optimize(3, tolerance=0.0, rtol=0.0)
+    assert len(recs) == 3 and len(made) == 1
+    solver = made[0]
+    np.testing.assert_array_equal(s.P, solver.web)
+    np.testing.assert_array_equal(s.aux, solver.best_aux)
+    assert np.abs(s.P - solver._to_input(solver.X).reshape(s.P.shape)).max() > 1e-3
