@@ -121,9 +121,9 @@ def test_report_equals_evaluate_of_written_obj(ggg_run):
     assert EVAL_KEYS <= set(j)
     assert j["kind"] == "GGG"  # from the header
     assert j["diagonal"] == "main"
-    assert j["E_c"] == pytest.approx(r["E_c"], rel=1e-2)
-    assert j["E_fair_per_vertex"] == pytest.approx(r["E_fair_per_vertex"], rel=1e-2)
-    assert j["bbd"] == pytest.approx(r["bbd"], rel=1e-9)
+    assert j["E_c"] == pytest.approx(r["E_c"], rel=1e-2, abs=0)
+    assert j["E_fair_per_vertex"] == pytest.approx(r["E_fair_per_vertex"], rel=1e-2, abs=0)
+    assert j["bbd"] == pytest.approx(r["bbd"], rel=1e-9, abs=0)
 
 
 def test_design_record_repeats_the_run(ggg_run, tmp_path):
@@ -137,7 +137,7 @@ def test_design_record_repeats_the_run(ggg_run, tmp_path):
     cfg.write_text(json.dumps(d))
     p = solver("design", "--config", cfg, "--json", "--quiet")
     assert p.returncode == 0, p.stderr
-    assert last_json(p.stdout)["E_c"] == pytest.approx(r["E_c"], rel=1e-9)
+    assert last_json(p.stdout)["E_c"] == pytest.approx(r["E_c"], rel=1e-9, abs=0)
     A, _ = objio.read_web_obj(out)
     B, _ = objio.read_web_obj(tmp_path / "W2.obj")
     np.testing.assert_allclose(A, B, rtol=0, atol=1e-12)
@@ -203,9 +203,9 @@ def test_evaluate_ggg_reference():
     assert EVAL_KEYS <= set(j)
     assert j["rows"] == 42 and j["cols"] == 36 and j["vertices"] == 1512
     assert j["diagonal"] == "main"
-    assert j["E_fair_per_vertex"] == pytest.approx(4.4158e-5, rel=1e-3)
+    assert j["E_fair_per_vertex"] == pytest.approx(4.4158e-5, rel=1e-3, abs=0)
     assert 1.5e-7 <= j["E_c"] <= 6e-7
-    assert j["bbd"] == pytest.approx(4.182051, rel=1e-5)
+    assert j["bbd"] == pytest.approx(4.182051, rel=1e-5, abs=0)
     check_angle_deg(j["angle_deg"])
     # human-readable form too
     q = solver("evaluate", ref("GGG.obj"), "--cols", 36, "--kind", "GGG")

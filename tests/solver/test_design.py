@@ -66,8 +66,8 @@ def test_design_from_curve5(kind):
     ev = EN.evaluate(P, kind)
     assert ev.E_c <= 1e-5
     assert ev.E_fair_per_vertex <= 1e-4
-    assert rep["E_c"] == pytest.approx(ev.E_c, rel=1e-2)
-    assert rep["E_fair_per_vertex"] == pytest.approx(ev.E_fair_per_vertex, rel=1e-2)
+    assert rep["E_c"] == pytest.approx(ev.E_c, rel=1e-2, abs=0)
+    assert rep["E_fair_per_vertex"] == pytest.approx(ev.E_fair_per_vertex, rel=1e-2, abs=0)
     assert REPORT_KEYS <= set(rep)
     assert rep["kind"] == kind and rep["rows"] == ROWS and rep["cols"] == 36
     assert rep["vertices"] == ROWS * 36
@@ -75,7 +75,7 @@ def test_design_from_curve5(kind):
     assert rep["iterations"] > 0 and rep["iterations"] == len(rep["history"])
     assert set(rep["seconds"]) >= {"propagation", "optimization", "total"}
     assert rep["seconds"]["total"] >= rep["seconds"]["optimization"] >= 0
-    assert rep["bbd"] == pytest.approx(W.bbd(P), rel=1e-12)
+    assert rep["bbd"] == pytest.approx(W.bbd(P), rel=1e-12, abs=0)
     # no blow-up in size: the web stays of the order of the curve
     assert rep["bbd"] < 5 * W.bbd(curve5())
     # row 0 still approximates V_0 (reversed if the report says so)
@@ -149,7 +149,7 @@ def test_polish_of_the_papers_aag_web_reaches_the_target():
     s, rep = DS.run({"kind": "AAG", "web": ref("AAG.obj"), "cols": 36, "rows": 42})
     assert rep["approximate"] == "strip"
     assert rep["converged"] and rep["E_c"] <= 1e-5
-    assert rep["E_c"] == pytest.approx(EN.evaluate(s.P, "AAG").E_c, rel=1e-12)
+    assert rep["E_c"] == pytest.approx(EN.evaluate(s.P, "AAG").E_c, rel=1e-12, abs=0)
     assert 0 < rep["iterations"] <= DS.DEFAULTS["iterations"]
     assert all(h["accepted"] for h in rep["history"])
     assert rep["E_fair_per_vertex"] <= 1.35 * EN.evaluate(P, "AAG").E_fair_per_vertex
@@ -220,7 +220,7 @@ def test_report_carries_the_design_and_repeats():
     assert des["curve"] == ref("curve5.obj")
     s2, rep2 = DS.run(des)
     np.testing.assert_allclose(s2.P, s.P, rtol=0, atol=1e-12)
-    assert rep2["E_c"] == pytest.approx(rep["E_c"], rel=1e-9)
+    assert rep2["E_c"] == pytest.approx(rep["E_c"], rel=1e-9, abs=0)
 
 
 def binormal_offset(C, dist):
@@ -244,7 +244,7 @@ def test_design_from_curve5_and_an_offset_copy(kind):
     ev = EN.evaluate(s.P, kind)
     assert ev.E_c <= 1e-5
     assert ev.E_fair_per_vertex <= 5e-4
-    assert rep["E_c"] == pytest.approx(ev.E_c, rel=1e-2)
+    assert rep["E_c"] == pytest.approx(ev.E_c, rel=1e-2, abs=0)
     L = W.reference_length(C)
     assert np.linalg.norm(s.P[0] - C, axis=1).max() < 0.05 * L
     assert rep["approximate"] == "curve"  # V_0 only, so V_1 may move (issue 2)
@@ -295,8 +295,8 @@ def test_design_is_scale_invariant(kind):
         a = DS.run(dict(d, curve=C))
         b = DS.run(dict(d, curve=1000 * C))
     (sa, ra), (sb, rb) = a, b
-    assert rb["E_c"] == pytest.approx(ra["E_c"], rel=0.03)
-    assert rb["E_fair_per_vertex"] == pytest.approx(1e6 * ra["E_fair_per_vertex"], rel=0.03)
+    assert rb["E_c"] == pytest.approx(ra["E_c"], rel=0.03, abs=0)
+    assert rb["E_fair_per_vertex"] == pytest.approx(1e6 * ra["E_fair_per_vertex"], rel=0.03, abs=0)
     assert rb["reversed"] == ra["reversed"]
     np.testing.assert_allclose(sb.P, 1000 * sa.P, rtol=0, atol=1e-3 * W.bbd(sb.P))
 

@@ -162,7 +162,7 @@ def test_E_c_by_hand_one_interior_vertex(kind):
     assert r.shape == (1, len(terms))
     # term by term (as multisets: the terms are all distinct here) and in total
     np.testing.assert_allclose(np.sort(r[0] ** 2), np.sort(terms), rtol=1e-12, atol=1e-15)
-    assert np.float64(np.sum(r ** 2)) == pytest.approx(sum(terms), rel=1e-12)
+    assert np.float64(np.sum(r ** 2)) == pytest.approx(sum(terms), rel=1e-12, abs=0)
     assert min(terms) > 1e-6  # every term is exercised
 
 
@@ -186,7 +186,7 @@ def test_minimize_aux_matches_brute_force_on_one_vertex():
         best = min(minimize(f, rng.normal(size=lay.n_aux), method="BFGS",
                             options={"gtol": 1e-12}).fun for _ in range(6))
         assert ev.E_c <= best * (1 + 1e-6) + 1e-14
-        assert ev.E_c == pytest.approx(f(ev.aux[0]), rel=1e-10)
+        assert ev.E_c == pytest.approx(f(ev.aux[0]), rel=1e-10, abs=0)
 
 
 # --------------------------------------------------------------------------- exact zeros
@@ -279,13 +279,13 @@ def test_E_c_falls_at_the_discretization_rate(name, web, kind):
 def test_auto_diagonal_on_closed_form_webs(name, P, kind):
     a = EN.evaluate(P, kind, "auto")
     assert a.diagonal == "main"
-    assert a.E_c == pytest.approx(EN.evaluate(P, kind, "main").E_c, rel=1e-12)
+    assert a.E_c == pytest.approx(EN.evaluate(P, kind, "main").E_c, rel=1e-12, abs=0)
     assert a.E_c_other_diagonal > 1e3 * a.E_c
     Q = W.mirror(P)
     b = EN.evaluate(Q, kind, "auto")
     assert b.diagonal == "mirrored"
-    assert b.E_c == pytest.approx(a.E_c, rel=1e-9)
-    assert b.E_c_other_diagonal == pytest.approx(a.E_c_other_diagonal, rel=1e-9)
+    assert b.E_c == pytest.approx(a.E_c, rel=1e-9, abs=0)
+    assert b.E_c_other_diagonal == pytest.approx(a.E_c_other_diagonal, rel=1e-9, abs=0)
     # per-vertex figures come back in the input's column order
     np.testing.assert_allclose(b.vertex_E_c, a.vertex_E_c[:, ::-1], rtol=1e-9, atol=1e-300)
     np.testing.assert_allclose(b.vertex_error, a.vertex_error[:, ::-1], rtol=1e-9, atol=1e-12)
@@ -310,7 +310,7 @@ def test_auto_diagonal_on_reference_webs(name):
     assert a.E_c_other_diagonal > 1e3 * a.E_c  # §6: 1e4-1e5 times larger
     b = EN.evaluate(W.mirror(P), name, "auto")
     assert b.diagonal == "mirrored"
-    assert b.E_c == pytest.approx(a.E_c, rel=1e-6)
+    assert b.E_c == pytest.approx(a.E_c, rel=1e-6, abs=0)
 
 
 def test_evaluate_rejects_unknown_diagonal():
@@ -326,7 +326,7 @@ def test_reference_fairness_per_vertex(name, fair):
     """reference-spec §6: uniform 2p_i - p_prev - p_next over V, U and the
     main diagonal, divided by |V|."""
     ev = EN.evaluate(ref_web(f"{name}.obj"), name)
-    assert ev.E_fair_per_vertex == pytest.approx(fair, rel=1e-3)
+    assert ev.E_fair_per_vertex == pytest.approx(fair, rel=1e-3, abs=0)
     assert ev.rows == 42 and ev.cols == 36
 
 
@@ -335,8 +335,8 @@ def test_reference_strip_fairness():
     the main orientation after reversing its rows, the figure is the same."""
     P, _ = objio.read_web_obj(ref("AGG.obj"), cols=36)
     assert P.shape == (2, 36, 3)
-    assert EN.fairness_per_vertex(P) == pytest.approx(1.7278e-5, rel=1e-3)
-    assert EN.fairness_per_vertex(W.mirror(P)) == pytest.approx(1.7278e-5, rel=1e-3)
+    assert EN.fairness_per_vertex(P) == pytest.approx(1.7278e-5, rel=1e-3, abs=0)
+    assert EN.fairness_per_vertex(W.mirror(P)) == pytest.approx(1.7278e-5, rel=1e-3, abs=0)
     assert EN.evaluate(P, "AGG").E_c == 0.0  # no interior vertex
 
 
@@ -348,8 +348,8 @@ def test_reference_E_c_levels():
     assert 1.5e-7 <= g <= 6e-7
     assert 2.5e-5 <= a <= 1e-4
     assert ref_web("GGG.obj").shape == (42, 36, 3)
-    assert W.bbd(ref_web("GGG.obj")) == pytest.approx(4.182051, rel=1e-5)  # §6
-    assert W.bbd(ref_web("AAG.obj")) == pytest.approx(3.962808, rel=1e-5)
+    assert W.bbd(ref_web("GGG.obj")) == pytest.approx(4.182051, rel=1e-5, abs=0)  # §6
+    assert W.bbd(ref_web("AAG.obj")) == pytest.approx(3.962808, rel=1e-5, abs=0)
 
 
 def test_fairness_by_hand():
@@ -362,10 +362,10 @@ def test_fairness_by_hand():
     P = an.plane_web(3, 3, h=1.0, shear=0.0)
     assert EN.fairness_per_vertex(P) < 1e-30
     P[1, 1] += d
-    assert EN.fairness_per_vertex(P) == pytest.approx(3 * 4 * (d @ d) / 9, rel=1e-12)
+    assert EN.fairness_per_vertex(P) == pytest.approx(3 * 4 * (d @ d) / 9, rel=1e-12, abs=0)
     Q = an.plane_web(3, 3, h=1.0, shear=0.0)
     Q[0, 0] += d
-    assert EN.fairness_per_vertex(Q) == pytest.approx(3 * (d @ d) / 9, rel=1e-12)
+    assert EN.fairness_per_vertex(Q) == pytest.approx(3 * (d @ d) / 9, rel=1e-12, abs=0)
 
 
 # --------------------------------------------------------------------------- angle errors
@@ -396,20 +396,20 @@ def test_angle_errors_on_hand_built_vertex(deg):
     aux = np.concatenate([nv, [1.0, 0.0, 0.0]])[None]
     ang = EN.angle_errors(X, aux, lay)
     # asymptotic: asin |n^ . e|; U edges are along x: n^ . e = sin theta
-    assert ang["U"][0] == pytest.approx(deg, rel=1e-9)
+    assert ang["U"][0] == pytest.approx(deg, rel=1e-9, abs=0)
     # W edges along (1,1,0)/sqrt2: asin(sin theta / sqrt2)
     assert ang["W"][0] == pytest.approx(np.degrees(np.arcsin(np.sin(th) / np.sqrt(2))), rel=1e-9)
     # geodesic V: its osculating plane is x = 0, the angle between n^ and it is theta
-    assert ang["V"][0] == pytest.approx(deg, rel=1e-9)
+    assert ang["V"][0] == pytest.approx(deg, rel=1e-9, abs=0)
     # GGG: U and W straight (collinear edges): 0 by definition; V as above
     lay = EN.layout("GGG", 3, 3)
     aux = np.concatenate([nv, np.zeros(9)])[None]
     ang = EN.angle_errors(X, aux, lay)
     assert ang["U"][0] == 0.0 and ang["W"][0] == 0.0
-    assert ang["V"][0] == pytest.approx(deg, rel=1e-9)
+    assert ang["V"][0] == pytest.approx(deg, rel=1e-9, abs=0)
     # the length of the auxiliary normal does not matter (n^ is normalized)
     ang2 = EN.angle_errors(X, 3.7 * aux, lay)
-    assert ang2["V"][0] == pytest.approx(deg, rel=1e-9)
+    assert ang2["V"][0] == pytest.approx(deg, rel=1e-9, abs=0)
 
 
 def test_angle_errors_asymptotic_takes_larger_edge():
@@ -423,7 +423,7 @@ def test_angle_errors_asymptotic_takes_larger_edge():
     ep = unit(P[2, 1] - P[1, 1])
     want = np.degrees(np.arcsin(abs(unit(nv) @ ep)))
     assert want > 2.5
-    assert ang["U"][0] == pytest.approx(want, rel=1e-9)
+    assert ang["U"][0] == pytest.approx(want, rel=1e-9, abs=0)
 
 
 def test_evaluate_reports_angle_stats():
@@ -432,8 +432,8 @@ def test_evaluate_reports_angle_stats():
     lay = EN.layout("AAG", 9, 11)
     ang = EN.angle_errors(P.reshape(-1, 3), ev.aux, lay)
     for f in W.FAMILIES:
-        assert ev.angle_deg[f]["max"] == pytest.approx(ang[f].max(), rel=1e-12)
-        assert ev.angle_deg[f]["mean"] == pytest.approx(ang[f].mean(), rel=1e-12)
+        assert ev.angle_deg[f]["max"] == pytest.approx(ang[f].max(), rel=1e-12, abs=0)
+        assert ev.angle_deg[f]["mean"] == pytest.approx(ang[f].mean(), rel=1e-12, abs=0)
     assert ev.vertex_error[0].max() == 0 and ev.vertex_error[:, -1].max() == 0
     assert ev.vertex_error[1:-1, 1:-1].max() == pytest.approx(
         max(ev.angle_deg[f]["max"] for f in W.FAMILIES), rel=1e-12)
@@ -458,9 +458,9 @@ def test_scale_invariance(name, make, kind):
     a = EN.evaluate(P, kind)
     b = EN.evaluate(7.3 * P + np.array([1.0, -2.0, 30.0]), kind)
     assert a.E_c > 0
-    assert b.E_c == pytest.approx(a.E_c, rel=1e-9)
-    assert b.E_fair_per_vertex == pytest.approx(7.3 ** 2 * a.E_fair_per_vertex, rel=1e-9)
-    assert b.bbd == pytest.approx(7.3 * a.bbd, rel=1e-12)
+    assert b.E_c == pytest.approx(a.E_c, rel=1e-9, abs=0)
+    assert b.E_fair_per_vertex == pytest.approx(7.3 ** 2 * a.E_fair_per_vertex, rel=1e-9, abs=0)
+    assert b.bbd == pytest.approx(7.3 * a.bbd, rel=1e-12, abs=0)
     for f in W.FAMILIES:
         assert b.angle_deg[f]["max"] == pytest.approx(a.angle_deg[f]["max"], rel=1e-6, abs=1e-9)
 

@@ -98,8 +98,8 @@ def test_perturbation_raises_deviation_in_proportion():
     d = [_max_dev(P + eps * bump, "GGG", width=0.02)[0] for eps in (1e-4, 2e-4, 4e-4)]
     worst = [max(x.values()) for x in d]
     assert worst[0] > 1e-5
-    assert worst[1] / worst[0] == pytest.approx(2.0, rel=0.05)
-    assert worst[2] / worst[0] == pytest.approx(4.0, rel=0.05)
+    assert worst[1] / worst[0] == pytest.approx(2.0, rel=0.05, abs=0)
+    assert worst[2] / worst[0] == pytest.approx(4.0, rel=0.05, abs=0)
 
 
 def _sphere_latitudes(theta0=1.0, m=6, n=30):
@@ -170,8 +170,8 @@ def test_the_default_width_is_a_quarter_of_the_spacing():
         fab = F.fabricate(P, "GGG", every=every, check=False)
         spacing = F.slat_spacing(P, SL.kept_lines(12, 14, every), {}, every, ("V", "U", "W"))
         assert fab.spacing == spacing and np.isfinite(spacing)
-        assert fab.width == pytest.approx(0.25 * spacing, rel=1e-12)
-        assert fab.thickness == pytest.approx(fab.width / 10, rel=1e-12)
+        assert fab.width == pytest.approx(0.25 * spacing, rel=1e-12, abs=0)
+        assert fab.thickness == pytest.approx(fab.width / 10, rel=1e-12, abs=0)
 
 
 def test_upright_lamella_develops_with_the_normal_curvature():
@@ -224,7 +224,7 @@ def test_node_schedule_stations_and_angles():
         # gaps between stations plus the end overhangs add up to the length
         o0, o1 = s.overhangs
         assert o0 >= 0 and o1 >= 0
-        assert o0 + np.diff(ns).sum() + o1 == pytest.approx(s.length, rel=1e-12)
+        assert o0 + np.diff(ns).sum() + o1 == pytest.approx(s.length, rel=1e-12, abs=0)
     # kept slats meet at the lattice nodes (r0 + i k, c0 + j k) only
     rc = {(nd.r, nd.c) for nd in fb.nodes}
     r0, c0 = min(r for r, _ in rc), min(c for _, c in rc)
@@ -252,12 +252,12 @@ def test_half_spacing_shift_stations():
     for nd in inner:
         sv, sw, su = nd.shifted
         # V meets the shifted W one step (k/2 = 1) further along V
-        assert float(sv) == pytest.approx(nd.stations[0] + h_v, rel=1e-7)
+        assert float(sv) == pytest.approx(nd.stations[0] + h_v, rel=1e-7, abs=0)
         # U meets it one step back
-        assert float(su) == pytest.approx(nd.stations[2] - np.linalg.norm(P[1, 0] - P[0, 0]), rel=1e-7)
+        assert float(su) == pytest.approx(nd.stations[2] - np.linalg.norm(P[1, 0] - P[0, 0]), rel=1e-7, abs=0)
         # along the shifted W: the V crossing lies one W step after the U crossing
         a, b = (float(x) for x in sw.split("/"))
-        assert a - b == pytest.approx(np.linalg.norm(P[1, 1] - P[0, 0]), rel=1e-7)
+        assert a - b == pytest.approx(np.linalg.norm(P[1, 1] - P[0, 0]), rel=1e-7, abs=0)
         # and the V crossing is level with the node's own W station plus the shift
         w = by_id[nd.slats[1]]
         assert a == pytest.approx(nd.stations[1], abs=1e-9 + 1e-7 * w.length)
@@ -281,7 +281,7 @@ def test_bending_twist_and_stress_on_the_cylinder():
         ds, dz = np.hypot(d[0], d[1]), d[2]
         sa2 = ds ** 2 / (ds ** 2 + dz ** 2)
         kb = np.abs(s.bending[1:-1])
-        assert kb == pytest.approx(np.full_like(kb, sa2), rel=5e-3)
+        assert kb == pytest.approx(np.full_like(kb, sa2), rel=5e-3, abs=0)
         assert np.abs(s.twist) == pytest.approx(np.full_like(s.twist, np.sqrt(sa2 * (1 - sa2))), rel=5e-3)
         assert s.stress_MPa == pytest.approx(11e3 * kb.max() * 0.004 / 2)
         assert s.passed is (s.stress_MPa <= 40.0)
@@ -412,11 +412,11 @@ def test_cli_writes_the_five_files(tmp_path):
     groups = root.findall("s:g", ns)
     assert [g.get("data-slat") for g in groups] == [x["slat"] for x in rows]
     for g, row in zip(groups, rows):
-        assert float(g.get("data-length-mm")) == pytest.approx(500 * float(row["length"]), rel=1e-6)
+        assert float(g.get("data-length-mm")) == pytest.approx(500 * float(row["length"]), rel=1e-6, abs=0)
         poly = g.find("s:polygon", ns)
         pts = np.array([[float(v) for v in p.split(",")] for p in poly.get("points").split()])
         # nearly straight slats: the outline spans the length in x, the width in y
-        assert np.ptp(pts[:, 0]) == pytest.approx(500 * float(row["length"]), rel=1e-3)
+        assert np.ptp(pts[:, 0]) == pytest.approx(500 * float(row["length"]), rel=1e-3, abs=0)
         assert len(g.findall("s:line", ns)) == len(per_slat.get(row["slat"], []))
     # DXF parses with the same counts and lengths
     polys, lines, texts = read_dxf(out / "slats.dxf")
@@ -442,7 +442,7 @@ def test_cli_writes_the_five_files(tmp_path):
         centre = (P2[:k] + P2[::-1][:k]) / 2
         assert np.linalg.norm(np.diff(centre, axis=0), axis=1).sum() == pytest.approx(
             500 * float(row["length"]), rel=1e-6)
-        assert np.linalg.norm(P2[0] - P2[-1]) == pytest.approx(500 * 0.01, rel=1e-6)
+        assert np.linalg.norm(P2[0] - P2[-1]) == pytest.approx(500 * 0.01, rel=1e-6, abs=0)
 
 
 @pytest.mark.parametrize("args, words", [
@@ -612,7 +612,7 @@ def test_cli_fabricates_a_web_on_the_mirrored_diagonal(tmp_path):
     assert "mirrored" not in a.stderr
     assert jb["counts"] == ja["counts"]
     for f in ("V", "U", "W", "all"):
-        assert jb["total_length"][f] == pytest.approx(ja["total_length"][f], rel=1e-12)
+        assert jb["total_length"][f] == pytest.approx(ja["total_length"][f], rel=1e-12, abs=0)
     assert jb["worst_deviation"]["deviation"] == pytest.approx(ja["worst_deviation"]["deviation"],
                                                               rel=1e-6, abs=1e-12)
     rep = json.loads((tmp_path / "b" / "report.json").read_text())

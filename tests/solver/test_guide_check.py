@@ -20,7 +20,7 @@ def test_a_geodesic_guide_lies_in_the_tangent_plane():
     for col in (0, 9):
         a = [GD.binormal_angle(P, "GGG", Guide(P[:, col].copy(), col))
              for P in (an.cylinder_ggg(12, 10, h=h) for h in (0.04, 0.02))]
-        assert a[1] < 1.5 and a[0] / a[1] == pytest.approx(2.0, rel=0.1)
+        assert a[1] < 1.5 and a[0] / a[1] == pytest.approx(2.0, rel=0.1, abs=0)
 
 
 def test_a_guide_bending_in_the_tangent_plane_is_flagged():
@@ -51,7 +51,7 @@ def test_similarity_recovers_a_scaled_turned_moved_copy(reflect):
     t = np.array([5.0, -2.0, 40.0])
     Y = 2.5 * X @ Q.T + t
     s, R, tt, res = W.similarity(X, Y)
-    assert s == pytest.approx(2.5, rel=1e-12) and np.allclose(R, Q, atol=1e-12)
+    assert s == pytest.approx(2.5, rel=1e-12, abs=0) and np.allclose(R, Q, atol=1e-12)
     assert np.allclose(tt, t, atol=1e-10) and res < 1e-10
     # an edit of one point is left over, by its size
     Y[7] += [0.0, 0.0, 0.01]

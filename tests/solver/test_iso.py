@@ -161,7 +161,7 @@ def test_majorized_fairness_bounds_fairness_and_couples_neighbours_only():
         x = rng.standard_normal(m * n)
         fair = sum(np.sum((2 * x[i] - x[a] - x[b]) ** 2) for a, i, b in trip)
         excess = sum(np.sum((x[b] - x[a]) ** 2) for a, i, b in trip)
-        assert x @ (M @ x) == pytest.approx(w * (fair + excess), rel=1e-12)
+        assert x @ (M @ x) == pytest.approx(w * (fair + excess), rel=1e-12, abs=0)
     r, c = np.divmod(np.arange(m * n), n)
     Mc = M.tocoo()
     assert np.abs(r[Mc.row] - r[Mc.col]).max() == 1

@@ -83,7 +83,7 @@ def test_guide_energy_is_eq_18_on_every_later_row():
             best = min(best, float(np.sum((p - (a + t * (b - a))) ** 2)))
         total += best
     w = pb.weights.guide * OPT.PAPER_EDGE ** 2
-    assert s._E["E_guide"] == pytest.approx(3 * w * total, rel=1e-10)
+    assert s._E["E_guide"] == pytest.approx(3 * w * total, rel=1e-10, abs=0)
     assert total > 0
 
 
@@ -147,13 +147,13 @@ def test_gradient_and_step_match_dense_system(kind):
     for name, (r, J) in parts.items():
         # each part's residuals give the solver's value of that part
         assert E[name] > 0
-        assert float(r @ r) == pytest.approx(E[name], rel=1e-10)
+        assert float(r @ r) == pytest.approx(E[name], rel=1e-10, abs=0)
         # and each part's Jacobian its directional derivative (central differences)
         fd = (Ep[name] - Em[name]) / (2 * eps)
         assert 2 * float(r @ (J @ dv)) == pytest.approx(fd, rel=1e-5, abs=1e-9 * abs(E[name]))
     r = np.concatenate([p[0] for p in parts.values()])
     J = np.concatenate([p[1] for p in parts.values()])
-    assert float(r @ r) == pytest.approx(E["total"], rel=1e-10)
+    assert float(r @ r) == pytest.approx(E["total"], rel=1e-10, abs=0)
 
     data, rhs, Zp, Zg, gp, ga = s._assemble(0.0, 0.0)
     g = J.T @ r  # gradient of total / 2
@@ -178,7 +178,7 @@ def test_gradient_and_step_match_dense_system(kind):
     JtJd = np.einsum("ij,ij->j", J, J)
     lin = s._linearization()
     np.testing.assert_allclose(s.scale_pos, JtJd[:3 * N], rtol=1e-10, atol=1e-12 * JtJd.max())
-    assert s.scale_aux == pytest.approx(JtJd[3 * N:].max(), rel=1e-10)
+    assert s.scale_aux == pytest.approx(JtJd[3 * N:].max(), rel=1e-10, abs=0)
     # per-dof position damping, and a second right-hand side solved with the
     # same factor (the geodesic acceleration): the dense damped solve with the
     # E_c rows' residuals replaced by v (the linear and guide rows by zero)
@@ -224,7 +224,7 @@ def test_lm_never_increases_the_total(kind):
             assert h["E_total"] < tot[k]
     assert res.history[-1]["E_total"] < 0.01 * E0
     # the returned state is the last accepted one and it is the best one
-    assert s._energy(s.X, s.aux)["total"] == pytest.approx(min(tot), rel=1e-12)
+    assert s._energy(s.X, s.aux)["total"] == pytest.approx(min(tot), rel=1e-12, abs=0)
 
 
 def test_gn_returns_best_state_seen():
@@ -234,7 +234,7 @@ def test_gn_returns_best_state_seen():
     E0 = s._E["total"]
     res = s.run(iterations=8, tolerance=0, rtol=0)
     best = min([E0] + [h["E_total"] for h in res.history])
-    assert s._energy(s.X, s.aux)["total"] == pytest.approx(best, rel=1e-9)
+    assert s._energy(s.X, s.aux)["total"] == pytest.approx(best, rel=1e-9, abs=0)
     np.testing.assert_allclose(res.web.reshape(-1, 3), s._to_input(s.X), rtol=0, atol=1e-14)
 
 
@@ -400,7 +400,7 @@ def test_optimizer_is_scale_invariant(rule):
     fb = np.array([h["E_fair_per_vertex"] for h in b.history])
     np.testing.assert_allclose(fb, 100 * fa, rtol=1e-6)
     np.testing.assert_allclose(b.web, 10 * (a.web - off) + off, rtol=0, atol=1e-8 * W.bbd(b.web))
-    assert b.E_c == pytest.approx(a.E_c, rel=1e-6)
+    assert b.E_c == pytest.approx(a.E_c, rel=1e-6, abs=0)
 
 
 # --------------------------------------------------------------------------- stopping rules

@@ -118,7 +118,7 @@ def test_second_right_hand_sides_and_diagonals_match_the_dense_blocks(kind):
     d, amax = schur.diagonals(X, aux, lay, pl)
     np.testing.assert_allclose(d, np.einsum("krj,krj->kj", Jp.reshape(K, -1, 21), Jp.reshape(K, -1, 21)),
                                rtol=1e-12, atol=1e-12)
-    assert amax == pytest.approx(np.einsum("kra,kra->ka", Ja, Ja).max(), rel=1e-12)
+    assert amax == pytest.approx(np.einsum("kra,kra->ka", Ja, Ja).max(), rel=1e-12, abs=0)
 
 
 @pytest.mark.parametrize("kind", ["GGG", "AGG", "AAG"])

@@ -282,8 +282,8 @@ def test_a_trims_edge_slat_counts_for_the_spacing(cylinder):
     sp_trim = F.slat_spacing(P, lines, trim, 3, ["V"])
     sp_three = F.slat_spacing(P, SL.kept_lines(m, n, 3), {}, 3, ["V"])
     sp_two = F.slat_spacing(P, SL.kept_lines(m, n, 2), {}, 2, ["V"])
-    assert sp_trim == pytest.approx(sp_two, rel=1e-9)
-    assert sp_two == pytest.approx(2 / 3 * sp_three, rel=0.02)
+    assert sp_trim == pytest.approx(sp_two, rel=1e-9, abs=0)
+    assert sp_two == pytest.approx(2 / 3 * sp_three, rel=0.02, abs=0)
     # fabricate refuses a width at the smallest spacing of all families
     sp_all = F.slat_spacing(P, lines, trim, 3, list(W.FAMILIES))
     assert sp_all <= sp_trim

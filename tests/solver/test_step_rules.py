@@ -79,7 +79,7 @@ def test_history_fairness_is_the_webs_fairness(rule):
     for _ in range(3):
         rec = s.step()
         P = s._to_input(s.X).reshape(Q.shape)
-        assert rec["E_fair_per_vertex"] == pytest.approx(EN.fairness_per_vertex(P), rel=1e-10)
+        assert rec["E_fair_per_vertex"] == pytest.approx(EN.fairness_per_vertex(P), rel=1e-10, abs=0)
 
 
 def test_lm_scaling_is_the_running_maximum_of_the_diagonals():
