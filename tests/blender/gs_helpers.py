@@ -122,7 +122,7 @@ def check_consistent(web, rows, cols=14):
     assert np.isfinite(P).all()
     assert np.abs(P - stored_P(web)).max() < 1e-5
     ev = solver().evaluate(P, pg.kind)
-    assert pg.E_c == pytest.approx(ev.E_c, rel=0.01)
+    assert pg.E_c == pytest.approx(ev.E_c, rel=0.01, abs=0)
     err = attribute(web.data, "gridshell_error").reshape(rows, cols)
     assert np.allclose(err, ev.vertex_error, rtol=1e-4, atol=1e-5)
     assert attribute(web.data, "gridshell_U").sum() == cols * (rows - 1)

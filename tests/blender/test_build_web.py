@@ -98,9 +98,9 @@ def test_stored_results_are_the_solvers_evaluation_of_the_mesh(kind):
     S = solver()
     ev = S.evaluate(web_array(web), kind)
     pg = web.gridshell
-    assert pg.E_c == pytest.approx(ev.E_c, rel=0.01)
+    assert pg.E_c == pytest.approx(ev.E_c, rel=0.01, abs=0)
     assert pg.converged == (ev.E_c <= pg.tolerance)
-    assert pg.fairness == pytest.approx(ev.E_fair_per_vertex, rel=1e-4)
+    assert pg.fairness == pytest.approx(ev.E_fair_per_vertex, rel=1e-4, abs=0)
     for i, f in enumerate("VUW"):
         assert pg.angle_max[i] == pytest.approx(ev.angle_deg[f]["max"], rel=1e-3, abs=1e-6)
         assert pg.angle_mean[i] == pytest.approx(ev.angle_deg[f]["mean"], rel=1e-3, abs=1e-6)

@@ -109,7 +109,7 @@ def test_export_agrees_with_the_command_line_subprocess(tmp_path):
     for ra, rb in zip(a, b):
         assert (ra["family"], ra["type"], ra["pass"]) == (rb["family"], rb["type"], rb["pass"])
         for key in ("length", "width", "stress"):
-            assert float(ra[key]) == pytest.approx(float(rb[key]), rel=1e-6)
+            assert float(ra[key]) == pytest.approx(float(rb[key]), rel=1e-6, abs=0)
         assert float(ra["deviation"]) == pytest.approx(float(rb["deviation"]), rel=1e-4, abs=1e-9)
     ja, jb = json.loads((out / "report.json").read_text()), json.loads((ref / "report.json").read_text())
     assert ja["counts"] == jb["counts"] and ja["failures"] == jb["failures"]
@@ -280,8 +280,8 @@ def test_flat_slats_stress_colour(tmp_path):
         off = 0
         for i, sid in enumerate(ids):
             k = int((slat_face == i).sum()) + 1
-            assert stress[off:off + 2 * k].max() == pytest.approx(float(rows[sid]["stress"]), rel=1e-5)
-            assert peaks[i] == pytest.approx(float(rows[sid]["stress"]), rel=1e-8)
+            assert stress[off:off + 2 * k].max() == pytest.approx(float(rows[sid]["stress"]), rel=1e-5, abs=0)
+            assert peaks[i] == pytest.approx(float(rows[sid]["stress"]), rel=1e-8, abs=0)
             off += 2 * k
     assert fab.has_stress and fab.worst_stress > 0
 
@@ -450,11 +450,11 @@ def test_a_thickness_override_alone_is_used_and_a_width_alone_leaves_the_thickne
         assert bpy.ops.gridshell.export_fabrication(directory=str(tmp_path / key), **kw) == {"FINISHED"}
         reps[key] = json.loads((tmp_path / key / "report.json").read_text())
     plain = reps["plain"]
-    assert plain["thickness"] == pytest.approx(plain["width"] / 10.0, rel=1e-9)  # the CLI's default
-    assert reps["t"]["thickness"] == pytest.approx(0.008, rel=1e-6)
-    assert reps["t"]["width"] == pytest.approx(plain["width"], rel=1e-12)  # the auto width stays
-    assert reps["w"]["width"] == pytest.approx(0.02, rel=1e-6)
-    assert reps["w"]["thickness"] == pytest.approx(0.002, rel=1e-6)  # auto: width / 10
+    assert plain["thickness"] == pytest.approx(plain["width"] / 10.0, rel=1e-9, abs=0)  # the CLI's default
+    assert reps["t"]["thickness"] == pytest.approx(0.008, rel=1e-6, abs=0)
+    assert reps["t"]["width"] == pytest.approx(plain["width"], rel=1e-12, abs=0)  # the auto width stays
+    assert reps["w"]["width"] == pytest.approx(0.02, rel=1e-6, abs=0)
+    assert reps["w"]["thickness"] == pytest.approx(0.002, rel=1e-6, abs=0)  # auto: width / 10
 
 
 def test_flat_slats_stress_colour_is_stress_over_the_allowable():
