@@ -42,7 +42,8 @@ def _run() -> int:
     import io
 
     real, held = sys.stderr, io.StringIO()
-    sys.stderr = held
+    if real is not None:  # None: started with stderr closed (2>&-); print() skips it
+        sys.stderr = held
     try:
         try:
             from .cli import main  # NumPy and SciPy load here
@@ -52,10 +53,18 @@ def _run() -> int:
         if _interrupted(exc) or SIGINT_SEEN:
             print("error: interrupted", file=sys.stderr)
             return 130
-        sys.stderr.write(held.getvalue())
+        _write(real, held.getvalue())
         raise
-    sys.stderr.write(held.getvalue())  # an import's warnings, if any
+    if SIGINT_SEEN:  # an interrupt something swallowed during the import
+        print("error: interrupted", file=sys.stderr)
+        return 130
+    _write(real, held.getvalue())  # an import's warnings, if any
     return main()
+
+
+def _write(stream, text):
+    if stream is not None and text:
+        stream.write(text)
 
 
 if __name__ == "__main__":

@@ -55,9 +55,9 @@ def _new_controller():
         controller = ThreadpoolController()
     finally:
         signal.signal(signal.SIGINT, prev)
-    if held:
-        if callable(prev):
-            prev(signal.SIGINT, held[0])  # Python's own raises KeyboardInterrupt
-        elif prev == signal.SIG_DFL:  # pragma: no cover - no Python handler at all
-            os.kill(os.getpid(), signal.SIGINT)
+        if held:  # passed on also when the scan failed
+            if callable(prev):
+                prev(signal.SIGINT, held[0])  # Python's own raises KeyboardInterrupt
+            elif prev == signal.SIG_DFL:  # pragma: no cover - no Python handler at all
+                os.kill(os.getpid(), signal.SIGINT)
     return controller

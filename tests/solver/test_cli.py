@@ -952,6 +952,23 @@ def test_ctrl_c_while_threadpoolctl_looks_for_blas_is_an_interrupt(monkeypatch):
         signal.signal(signal.SIGINT, previous)
     assert done == [True]  # made to the end, the interrupt after it
 
+    class Failing(Controller):  # the scan fails after the signal: the interrupt still comes
+        def __init__(self):
+            super().__init__()
+            raise OSError("no libraries")
+    monkeypatch.setattr(_blas, "ThreadpoolController", Failing)
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            _blas.blas_threads()
+        # an ignored SIGINT stays ignored, and the scan's own error comes through
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        with pytest.raises(OSError):
+            _blas.blas_threads()
+        assert signal.getsignal(signal.SIGINT) == signal.SIG_IGN
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
 
 def test_ctrl_c_during_a_command_is_exit_130(monkeypatch, capsys):
     """An interrupt after the import (in the work itself) is main()'s to
@@ -1076,6 +1093,18 @@ def test_a_closed_stdout_ends_quietly(tmp_path):
         os.close(w)
     assert p.returncode == 141, p.stderr
     assert p.stderr == ""
+
+
+def test_a_stderr_closed_at_start_is_no_crash(tmp_path):
+    """Started with stderr closed (``2>&-``), sys.stderr is None: holding
+    the import's stderr back wrote to None (exit 1, nothing printed)."""
+    web = tmp_path / "web.obj"
+    from solver import objio
+    from tests import analytic
+    objio.write_web_obj(web, analytic.cylinder_ggg(6, 8), "GGG")
+    p = subprocess.run(f'"{sys.executable}" -m solver evaluate "{web}" --json 2>&-', shell=True,
+                       cwd=ROOT, stdout=subprocess.PIPE, text=True, timeout=120)
+    assert p.returncode == 0 and json.loads(p.stdout)["kind"] == "GGG"
 
 
 def test_a_stdout_closed_at_start_is_no_crash(tmp_path):
