@@ -112,7 +112,8 @@ class GRIDSHELL_OT_extract_slats(bpy.types.Operator):
 def sparse_warning(P, every) -> str:
     """The warning when Every keeps fewer than two V rows or U columns
     (:func:`solver.fabricate.check_kept_lines`), else "". The slats are still
-    made (a preview), but Export Fabrication and Show Flat Slats refuse them."""
+    made (a preview); Export Fabrication and Show Flat Slats refuse the same
+    Every (theirs is the fabrication settings' own)."""
     m, n, _ = P.shape
     try:
         lines = SL.kept_lines(m, n, every)
@@ -121,7 +122,7 @@ def sparse_warning(P, every) -> str:
     try:
         FB.check_kept_lines(lines, m, n, every)
     except ValueError as exc:
-        return f"{exc}; Export Fabrication refuses it"
+        return f"{exc}; Export Fabrication refuses the same Every"
     return ""
 
 

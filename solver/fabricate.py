@@ -566,11 +566,15 @@ def check_kept_lines(lines: dict, m: int, n: int, k: int, trim=None) -> None:
 
 
 def _positive(value, what: str, must: str = "a positive number") -> float:
-    """``value`` (a real number, NumPy's too) as a finite positive float;
+    """``value`` (a real number, NumPy's or a 0-d array too) as a finite positive float;
     InputError naming ``what`` otherwise, also for a string, a bool or None
     from a calling program (np.isfinite met those with a TypeError)."""
-    v = float(value) if isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_)) \
-        else float("nan")
+    x = value.item() if isinstance(value, np.ndarray) and value.ndim == 0 else value
+    try:
+        v = float(x) if isinstance(x, numbers.Real) and not isinstance(x, (bool, np.bool_)) \
+            else float("nan")
+    except OverflowError:  # an int beyond float's range
+        v = float("inf")
     if not (np.isfinite(v) and v > 0):
         raise InputError(f"{what} must be {must}, not {value!r}")
     return v

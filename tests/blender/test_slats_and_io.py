@@ -395,7 +395,7 @@ def test_extract_slats_warns_when_every_keeps_one_line(capfd):
     printed = capfd.readouterr().out
     assert ("Warning: every 20 keeps only 1 V row: the web has 6 inner rows, at least 21 are needed"
             in printed), printed
-    assert "lower Every (--every); Export Fabrication refuses it" in printed
+    assert "lower Every (--every); Export Fabrication refuses the same Every" in printed
     capfd.readouterr()
     assert bpy.ops.gridshell.extract_slats(every=2) == {"FINISHED"}
     assert "keeps only" not in capfd.readouterr().out

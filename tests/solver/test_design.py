@@ -739,9 +739,11 @@ def test_api_misuse_gets_input_errors():
                       (dict(unit_scale=None), "unit scale must be a positive number of metres"),
                       (dict(thickness=-1), "slat thickness must be a positive number, not -1"),
                       (dict(width="0.002"), "slat width must be a positive number, not '0.002'"),
-                      (dict(thickness=True), "slat thickness must be a positive number, not True")):
+                      (dict(thickness=True), "slat thickness must be a positive number, not True"),
+                      (dict(width=10 ** 400), "slat width must be a positive number, not 1000")):
         with pytest.raises(InputError, match=words):
             F.fabricate(P, "GGG", check=False, **kw)
+    assert F.fabricate(P, "GGG", check=False, width=np.array(0.01)).width == 0.01  # a 0-d array is a number
 
 
 def test_clearly_mirrored_needs_the_margin_and_the_floor():
