@@ -90,11 +90,17 @@ def report_json(fab):
     return json.dumps(clean(fab.report()), indent=1) + "\n"
 
 
+def sheet_gap(fab) -> float:
+    """The space (mm) between slats on the cut sheet: 5 mm, or the slat
+    width if wider. The layout and the node-id rows below slats share it."""
+    return max(5.0, fab.width * (fab.unit_scale * 1000.0))
+
+
 def layout(fab):
     """Per slat (outline (2k, 2), node marks list of ((x, y), (x, y)), label
     anchor (x, y)) in mm, y up, plus the sheet size (W, H) in mm."""
     mm = fab.unit_scale * 1000.0
-    gap = max(5.0, fab.width * mm)
+    gap = sheet_gap(fab)
     with np.errstate(over="ignore", invalid="ignore"):  # overflow is refused below
         return _layout(fab, mm, gap)
 
@@ -130,7 +136,7 @@ def node_labels(fab, items, size):
     so a row 0.15 gaps below it clears that label."""
     n = fab.cols
     ids = {nd.r * n + nd.c: nd.id for nd in fab.nodes}
-    gap = max(5.0, fab.width * fab.unit_scale * 1000.0)
+    gap = sheet_gap(fab)
     out = []
     for s, O, marks, _label in items:
         base = O[:, 1].min() - 0.15 * gap - size
