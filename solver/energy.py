@@ -278,22 +278,26 @@ def _minimize_aux(X, lay, aux, iterations, tol):
     return aux, e
 
 
-def inv3(M: np.ndarray) -> np.ndarray:
-    """Inverses of a batch of 3x3 matrices (K, 3, 3) by the adjugate over the
+def inv3(M: np.ndarray, last: bool = False) -> np.ndarray:
+    """Inverses of a batch of 3x3 matrices by the adjugate over the
     determinant, element by element (views of strided blocks are fine).
+    M: (K, 3, 3), or with ``last`` (3, 3, ...) (the batch after the matrix
+    axes: vertex-last arrays, :mod:`solver.schur`); the result has M's layout.
     Raises LinAlgError if a matrix is singular or not finite."""
-    a, b, c = M[:, 0, 0], M[:, 0, 1], M[:, 0, 2]
-    d, e, f = M[:, 1, 0], M[:, 1, 1], M[:, 1, 2]
-    g, h, i = M[:, 2, 0], M[:, 2, 1], M[:, 2, 2]
+    if not last:
+        return inv3(M.transpose(1, 2, 0), last=True).transpose(2, 0, 1)
+    a, b, c = M[0, 0], M[0, 1], M[0, 2]
+    d, e, f = M[1, 0], M[1, 1], M[1, 2]
+    g, h, i = M[2, 0], M[2, 1], M[2, 2]
     A, B, C = e * i - f * h, f * g - d * i, d * h - e * g
     det = a * A + b * B + c * C
     if not np.all(np.isfinite(det) & (det != 0)):
         raise np.linalg.LinAlgError("singular 3x3 auxiliary block")
     out = np.empty(M.shape)
-    out[:, 0, 0], out[:, 0, 1], out[:, 0, 2] = A, c * h - b * i, b * f - c * e
-    out[:, 1, 0], out[:, 1, 1], out[:, 1, 2] = B, a * i - c * g, c * d - a * f
-    out[:, 2, 0], out[:, 2, 1], out[:, 2, 2] = C, b * g - a * h, a * e - b * d
-    out /= det[:, None, None]
+    out[0, 0], out[0, 1], out[0, 2] = A, c * h - b * i, b * f - c * e
+    out[1, 0], out[1, 1], out[1, 2] = B, a * i - c * g, c * d - a * f
+    out[2, 0], out[2, 1], out[2, 2] = C, b * g - a * h, a * e - b * d
+    out /= det
     return out
 
 

@@ -436,10 +436,11 @@ class Solver:
     def _assemble(self, mu_p, mu_a):
         """Schur-reduced normal equations at the current state.
 
-        Returns (data, rhs, Z, Jp, g_full_p, ga): storage data of
-        S = H_pp - H_pa H_aa^-1 H_ap, its right-hand side, and the per-vertex
-        back-substitution factors (see :meth:`_local_blocks`):
-        da = -(Z_g + Z_J (Jp dp_loc)).
+        Returns (data, rhs, zg, Jp, g_full_p, ga): storage data of
+        S = H_pp - H_pa H_aa^-1 H_ap, its right-hand side, and what the
+        auxiliaries' back substitution needs besides the factors the
+        per-vertex workspaces keep (see :meth:`_local_blocks`):
+        da = -(zg + H_aa^-1 Ja_p^T (Jp dp_loc)).
         """
         K, A = self.lay.K, self.aux.shape[1]
         Pn = len(self._pos_rows) if self.energy == "osculating" else 3  # E_angle: 3 residuals
@@ -452,16 +453,16 @@ class Solver:
         rhs_loc = ws.get("rhs_loc", (K, 21))
         gp = ws.get("gp", (K, 21))
         ga = ws.get("ga", (K, A))
-        Z = ws.get("Z", (K, A, Pn + 1))
+        zg = ws.get("zg", (K, A))
         Jpos = ws.get("Jpos", (K, Pn, 21))
         for sl, sub in self._chunks:
-            self._local_blocks(sub, sl, mu_a, M[sl], rhs_loc[sl], gp[sl], ga[sl], Z[sl], Jpos[sl])
+            self._local_blocks(sub, sl, mu_a, M[sl], rhs_loc[sl], gp[sl], ga[sl], zg[sl], Jpos[sl])
         data = self.scatter @ M.reshape(-1)
         g_common = self._add_common_terms(data, mu_p)
         N3 = 3 * self.problem.m * self.problem.n
         rhs = np.bincount(self.dof_local.ravel(), weights=rhs_loc.ravel(), minlength=N3) - g_common
         g_full_p = np.bincount(self.dof_local.ravel(), weights=gp.ravel(), minlength=N3) + g_common
-        return data, rhs, Z, Jpos, g_full_p, ga
+        return data, rhs, zg, Jpos, g_full_p, ga
 
     def _add_common_terms(self, data, mu_p):
         """Add the terms every energy shares to the storage ``data``: the
@@ -481,7 +482,7 @@ class Solver:
             np.add.at(g, dofs, gg.ravel())
         return g
 
-    def _local_blocks(self, lay, sl, mu_a, M, rhs_loc, gp, ga, Z, Jpos):
+    def _local_blocks(self, lay, sl, mu_a, M, rhs_loc, gp, ga, zg, Jpos):
         """Per-vertex Schur blocks of the interior vertices ``sl`` (layout
         ``lay``), written into the given output slices.
 
@@ -489,14 +490,15 @@ class Solver:
         and Ja_p its auxiliary part, H_pa = Jp^T Ja_p, so the Schur complement
         is M = Jp^T (I - Ja_p H_aa^-1 Ja_p^T) Jp: a P x P weight between two
         thin products instead of 21 x A x 21 (P = 8 of 15 residuals for GGG).
-        Stored for the back substitution: Z = H_aa^-1 [Ja_p^T | g_a]
-        (K, A, P+1) and Jp (K, P, 21). E_c goes through the closed-form
+        Stored for the back substitution: zg = H_aa^-1 g_a (K, A), Jp
+        (K, P, 21) and, in the vertex range's workspace, the factors of
+        H_aa. E_c goes through the closed-form
         elimination of :mod:`solver.schur`; E_angle has no auxiliaries, so
         its blocks are plain Jp^T Jp."""
         if self.energy == "osculating":
             K = Jpos.shape[0]
             schur.local_blocks(self.X, self.aux[sl], lay, self._plan, mu_a,
-                               Jpos.reshape(K, -1, 7, 3), (M, rhs_loc, gp, ga, Z),
+                               Jpos.reshape(K, -1, 7, 3), (M, rhs_loc, gp, ga, zg),
                                self._ws_chunk[sl.start], self._ws_scratch)
             return
         r, Jp, _ = self._residuals(self.X, self.aux[sl], lay)
@@ -509,16 +511,28 @@ class Solver:
 
     def _solve_step(self, mu_p, mu_a):
         t0 = time.perf_counter()
-        data, rhs, Z, Jp, gp, ga = self._assemble(mu_p, mu_a)
+        data, rhs, zg, Jp, gp, ga = self._assemble(mu_p, mu_a)
         t1 = time.perf_counter()
         dp = self.sys.solve(data, rhs)
         jdp = np.einsum("kpj,kj->kp", Jp, dp[self.dof_local])
-        da = -Z[:, :, -1] - np.einsum("kap,kp->ka", Z[:, :, :-1], jdp)
+        da = self._aux_back_substitution(jdp, zg)
         self._jdp = jdp  # Jp dp: the position part of J h (the LM acceleration)
         t2 = time.perf_counter()
         self.timing["assembly"] += t1 - t0
         self.timing["solve"] += t2 - t1
         return dp.reshape(-1, 3), da, gp, ga
+
+    def _aux_back_substitution(self, jdp, zg):
+        """The auxiliaries' part of a step, da = -(zg + H_aa^-1 Ja_p^T jdp)
+        (K, A), per vertex range with the factors of the last assembly;
+        jdp (K, P) = Jp dp of the step's positions."""
+        da = np.empty_like(self.aux)
+        if da.shape[1] == 0:  # E_angle: no auxiliaries
+            return da
+        for sl, _ in self._chunks:
+            da[sl] = schur.aux_step(self._ws_chunk[sl.start], self.aux[sl], self._plan,
+                                    jdp[sl], zg[sl])
+        return da
 
     def _record(self, E, mu, step, accepted):
         rec = {"iteration": self.nit, "E_c": E["E_c"], "E_total": E["total"],
@@ -747,11 +761,10 @@ class Solver:
         (dp (N, 3), da (K, A)) just solved."""
         if self.aux.shape[1] == 0:
             return np.einsum("kpj,kj->kp", lin.Jp, dp.reshape(-1)[self.dof_local])
-        K, Pn = self.aux.shape[0], len(self._pos_rows)
-        out = np.empty((K, self.lay.n_res))
+        out = np.empty((self.aux.shape[0], self.lay.n_res))
         for sl, sub in self._chunks:
-            U = self._ws_chunk[sl.start].get("U", (sl.stop - sl.start, Pn, 3))
-            out[sl] = schur.jac_vec(self.aux[sl], sub, self._plan, U, self._jdp[sl], da[sl])
+            out[sl] = schur.jac_vec(self.aux[sl], sub, self._plan, self._ws_chunk[sl.start].units,
+                                    self._jdp[sl], da[sl])
         return out
 
     def _solve_again(self, v, lin, mu_a):
@@ -770,21 +783,18 @@ class Solver:
                                weights=np.einsum("kpj,kp->kj", lin.Jp, w).ravel(), minlength=N3)
             return self.sys.solve_again(rhs).reshape(-1, 3), np.zeros_like(self.aux)
         Jp = self._ws.get("Jpos", (K, len(self._pos_rows), 21))
-        Z = self._ws.get("Z", (K, A, len(self._pos_rows) + 1))
         y = np.empty((K, A))
         w = v[:, self._pos_rows]
         for sl, sub in self._chunks:
             ws = self._ws_chunk[sl.start]
-            U = ws.get("U", (sl.stop - sl.start, len(self._pos_rows), 3))
             y[sl] = schur.aux_solve(ws, self.aux[sl], schur.aux_jt(self.aux[sl], sub, self._plan,
-                                                                   U, v[sl]))
-            w[sl] -= schur.aux_jp(U, self._plan, y[sl])
+                                                                   ws.units, v[sl]))
+            w[sl] -= schur.aux_jp(ws.units, self._plan, y[sl])
         rhs = -np.bincount(self.dof_local.ravel(),
                            weights=np.einsum("kpj,kp->kj", Jp, w).ravel(), minlength=N3)
         xp = self.sys.solve_again(rhs)
         jx = np.einsum("kpj,kj->kp", Jp, xp[self.dof_local])
-        xa = -(y + np.einsum("kap,kp->ka", Z[:, :, :-1], jx))
-        return xp.reshape(-1, 3), xa
+        return xp.reshape(-1, 3), self._aux_back_substitution(jx, y)
 
     # ----------------------------------------------------------------- run
     def iterate(self, iterations: int = 20, tolerance: float = 1e-5, rtol: float = 1e-10,

@@ -20,7 +20,9 @@ residual Jacobian with respect to the auxiliaries (K x R x A, mostly zeros):
 Outputs are the pieces :class:`solver.optimize.Solver` scatters and keeps for
 the back substitution (P position residuals per vertex, A auxiliaries):
 ``M = Jp^T (I - Ja_p H_aa^-1 Ja_p^T) Jp`` (K, 21, 21), the reduced right-hand
-side, the position and auxiliary gradients and ``Z = H_aa^-1 [Ja_p^T | g_a]``.
+side, the position and auxiliary gradients and ``zg = H_aa^-1 g_a``; the
+auxiliary factors stay in the :class:`Workspace` for the auxiliaries' back
+substitution (:func:`aux_step`) and second right-hand sides.
 """
 from __future__ import annotations
 
@@ -67,10 +69,6 @@ def plan(lay: EN.Layout) -> Plan:
                 tuple(np.flatnonzero(blk == 1 + g) for g in range(len(lay.geo))))
 
 
-def _outer(a, b):
-    return a[:, :, None] * b[:, None, :]
-
-
 class Workspace:
     """Arrays reused from call to call: a web's per-vertex blocks are
     megabytes, and fresh allocations of that size come back from the
@@ -81,7 +79,10 @@ class Workspace:
 
     def __init__(self):
         self._a = {}
-        self.factors = None  # the last local_blocks call's auxiliary factors
+        #: the last local_blocks call's auxiliary factors (vertex-last, see
+        #: :func:`aux_solve`), its position rows' unit vectors (3, P, K)
+        self.factors = None
+        self.units = None
         self.aux_diag_max = 0.0  # and its largest undamped auxiliary diagonal
 
     def get(self, name, shape):
@@ -92,45 +93,63 @@ class Workspace:
         return a
 
 
-def _position_rows(X, aux, lay: EN.Layout, pl: Plan, U=None, V=None, g=None):
-    """The position residuals v . u of every interior vertex: unit vectors U
-    (K, P, 3), residuals rp (K, P) and position gradients g (K, P, 3),
-    g = (v - (v . u) u) / |p+ - p-| (+g at the row's slot ``plus``, -g at
-    ``minus``). U, V, g: optional output buffers.
+# Vertex-last arrays. The per-vertex algebra works on 3-vectors and 3 x 3
+# blocks of K vertices; stored as (..., K), with the vertex index last, every
+# NumPy operation runs one long contiguous loop per component, where the
+# vertex-major (K, ..., 3) layout ran thousands of 3-long loops (batched
+# 3 x 3 products): the assembly's auxiliary algebra took a third of the time.
+
+def _vertex_last(aux, G):
+    """Per-vertex auxiliary values (K, 3 + 3G) (the auxiliaries, or a vector
+    on them) as blocks (1 + G, 3, K): on n, then on each b_F."""
+    return np.ascontiguousarray(aux.T).reshape(1 + G, 3, aux.shape[0])
+
+
+def _mv(M, v):
+    """Matrix-vector products, vertex-last: M (3, 3, ...), v (3, ...) -> (3, ...)."""
+    return M[:, 0] * v[0] + M[:, 1] * v[1] + M[:, 2] * v[2]
+
+
+def _position_rows(X, A3, lay: EN.Layout, pl: Plan, U=None):
+    """The position residuals v . u of every interior vertex, vertex-last:
+    unit vectors U (3, P, K), residuals rp (P, K) and position gradients
+    g (3, P, K), g = (v - (v . u) u) / |p+ - p-| (+g at the row's slot
+    ``plus``, -g at ``minus``). A3: the auxiliaries as (1 + G, 3, K); U: an
+    optional output buffer.
 
     The rows' vectors p+ - p- are the chords and edges of
     :func:`solver.energy.edge_units` (``pl.keys``), taken here in one gather
-    from the stencil's slots instead of one per edge (a third of the time)."""
-    K, P = lay.K, pl.blk.size
+    from the stencil's slots instead of one per edge."""
     S = lay.S
-    E = np.subtract(X[S[:, pl.plus]], X[S[:, pl.minus]], out=U)  # (K, P, 3), then made unit
-    length = np.sqrt(np.einsum("kpj,kpj->kp", E, E))
+    XT = np.ascontiguousarray(X.T)
+    E = np.subtract(XT[:, S[:, pl.plus].T], XT[:, S[:, pl.minus].T], out=U)
+    length = np.sqrt(E[0] * E[0] + E[1] * E[1] + E[2] * E[2])
     length = np.where(length > 0, length, 1e-300)  # as edge_units: a zero edge gives 0, not NaN
-    E /= length[:, :, None]
+    E /= length
     U = E
-    V = np.take(aux.reshape(K, -1, 3), pl.blk, axis=1, out=V)
-    rp = np.einsum("kpj,kpj->kp", V, U)
-    g = np.multiply(rp[:, :, None], U, out=g)
-    np.subtract(V, g, out=g)
-    g /= length[:, :, None]
+    V = A3[pl.blk].transpose(1, 0, 2)  # (3, P, K): each row's auxiliary
+    rp = (V * U).sum(axis=0)
+    g = (V - rp * U) / length
     return U, rp, g
 
 
-def _apply_inverse(aux, Sinv, Dinv, d, Yn, Yb):
-    """Solve H_aa z = y with the arrowhead's factors, for right-hand sides
-    in blocks: Yn (K, 3, c) on the normal, Yb (K, G, 3, c) on the binormals
-    of the G geodesic families; Sinv (K, 3, 3), Dinv (K, G, 3, 3) and
-    d (K, G, 3) from :func:`local_blocks`. Eliminating the binormals leaves
-    S z_n = Y_n - sum_F b_F (d_F^T Y_F), d_F = D_F^-1 n (the coupling
-    b_F n^T has rank one); then z_F = D_F^-1 Y_F - d_F (b_F^T z_n).
-    Returns (z_n (K, 3, c), z_b (K, G, 3, c))."""
-    K, G = Yb.shape[0], Yb.shape[1]
-    n = aux[:, 0:3]
-    B = aux[:, 3:3 + 3 * G].reshape(K, G, 3)
-    DY = Dinv @ Yb  # (K, G, 3, c)
-    w = (d[:, :, None, :] @ Yb)[:, :, 0, :]  # d_F^T Y_F (K, G, c)
-    zn = Sinv @ (Yn - B.transpose(0, 2, 1) @ w)
-    zb = DY - d[:, :, :, None] * (B @ zn)[:, :, None, :]
+def _apply_inverse(factors, B, yn, yb):
+    """Solve H_aa z = y with the arrowhead's factors, vertex-last: yn (3, ...,
+    K) on the normal, yb (3, G, ..., K) on the binormals b_F (B (3, G, K));
+    factors (Sinv (3, 3, K), Dinv (3, 3, G, K), d (3, G, K)) from
+    :func:`local_blocks`. Eliminating the binormals leaves
+    S z_n = y_n - sum_F b_F (d_F . y_F), d_F = D_F^-1 n (the coupling b_F n^T
+    has rank one); then z_F = D_F^-1 y_F - d_F (b_F . z_n).
+    Trailing dimensions between the component and the vertex index are
+    right-hand sides. Returns (z_n, z_b) shaped as (yn, yb)."""
+    Sinv, Dinv, d = factors
+    extra = yn.ndim - 2  # right-hand-side dimensions
+    ex = (slice(None), slice(None)) + (None,) * extra
+    dy = (d[ex] * yb).sum(axis=0)  # (G, ..., K): d_F . y_F
+    Bx = B[ex]
+    zn = _mv(Sinv[(slice(None),) + ex], yn - (Bx * dy).sum(axis=1))
+    Dx = Dinv[(slice(None),) + ex]
+    zb = _mv(Dx, yb) - d[ex] * (Bx * zn[:, None]).sum(axis=0)
     return zn, zb
 
 
@@ -145,87 +164,116 @@ def local_blocks(X, aux, lay: EN.Layout, pl: Plan, mu: float, Jp, out, ws: Works
     ws: this vertex range's :class:`Workspace`; scratch: one for the
     temporaries, which vertex ranges of the same size can share (default ws).
 
-    Keeps in ``ws`` what a second right-hand side needs (``factors``, "U")
-    and the largest undamped auxiliary diagonal (``aux_diag_max``).
+    Keeps in ``ws`` what a second right-hand side needs (``factors``,
+    ``units``) and the largest undamped auxiliary diagonal (``aux_diag_max``).
 
     Writes into ``out`` = (M (K, 21, 21), rhs (K, 21), gp (K, 21), ga (K, A),
-    Z (K, A, P+1)): M and rhs = -Jp^T (rp - Ja_p Z_g) the vertex's share of the reduced
-    system, gp = Jp^T rp and ga = Ja^T r the gradients (halved), and
-    Z = H_aa^-1 [Ja_p^T | g_a] so that da = -(Z_g + Z_J (Jp dp)).
+    zg (K, A)): M and rhs = -Jp^T (rp - Ja_p zg) the vertex's share of the
+    reduced system, gp = Jp^T rp and ga = Ja^T r the gradients (halved), and
+    zg = H_aa^-1 g_a, so that the auxiliary step is
+    da = -(zg + H_aa^-1 Ja_p^T (Jp dp)) (:func:`aux_step`).
     Raises LinAlgError if an auxiliary block is singular.
 
-    The G geodesic families are handled together, as a (K, G, ...) batch:
-    one NumPy call per quantity instead of one per family.
+    The per-vertex algebra is vertex-last (see :func:`_vertex_last`), the
+    G geodesic families batched together; the weight between the two thin
+    products, W = I - Ja_p H_aa^-1 Ja_p^T (P x P), is written out from the
+    arrowhead's inverse instead of solving for P right-hand sides.
     """
     K = lay.K
     G = len(lay.geo)
     P = pl.blk.size
     scratch = ws if scratch is None else scratch
-    M_out, rhs_out, gp_out, ga, Z = out
-    n = aux[:, 0:3]
-    B = aux[:, 3:3 + 3 * G].reshape(K, G, 3)  # the binormals b_F
-    U, rp, g = _position_rows(X, aux, lay, pl, ws.get("U", (K, P, 3)),
-                              scratch.get("V", (K, P, 3)), scratch.get("g", (K, P, 3)))
+    M_out, rhs_out, gp_out, ga, zg_out = out
+    on_n = pl.on_n
+    on_b = np.array(pl.on_b, int).reshape(G, 2)  # each family's two rows
+    A3 = _vertex_last(aux, G)
+    n = A3[0]  # (3, K)
+    B = A3[1:].transpose(1, 0, 2)  # (3, G, K): the binormals b_F
+    U, rp, g = _position_rows(X, A3, lay, pl, ws.get("U", (3, P, K)))
+    ws.units = U
     # position Jacobian: +-g at the two slots of every row
     rows = np.arange(P)
-    Jp[:, rows, pl.plus] = g
-    Jp[:, rows, pl.minus] = -g
-    # auxiliary blocks and gradient
-    eye = np.eye(3)
-    on_b = np.array(pl.on_b, int).reshape(G, 2)  # each family's two rows
-    Un = U[:, pl.on_n]  # (K, n0, 3)
-    UnT = np.ascontiguousarray(Un.transpose(0, 2, 1))
-    Ub = U[:, on_b]  # (K, G, 2, 3)
-    UbT = np.ascontiguousarray(Ub.transpose(0, 1, 3, 2))
-    nn = _outer(n, n)
-    BB = B[:, :, :, None] * B[:, :, None, :]  # (K, G, 3, 3)
-    r_nn = np.einsum("kj,kj->k", n, n) - 1.0
-    r_bb = np.einsum("kgj,kgj->kg", B, B) - 1.0
-    r_nb = np.einsum("kj,kgj->kg", n, B)
-    Hnn = 4.0 * nn + UnT @ Un + BB.sum(axis=1) + mu * eye
-    g_n = (2.0 * r_nn[:, None] * n + (UnT @ rp[:, pl.on_n, None])[:, :, 0]
-           + np.einsum("kg,kgj->kj", r_nb, B))
-    Hbb = 4.0 * BB + UbT @ Ub + nn[:, None] + mu * eye  # (K, G, 3, 3)
-    gb = (2.0 * r_bb[:, :, None] * B + (UbT @ rp[:, on_b, None])[..., 0]
-          + r_nb[:, :, None] * n[:, None, :])  # (K, G, 3)
-    ga[:, 0:3] = g_n
-    ga[:, 3:3 + 3 * G] = gb.reshape(K, 3 * G)
+    gK = g.transpose(2, 1, 0)  # (K, P, 3)
+    Jp[:, rows, pl.plus] = gK
+    Jp[:, rows, pl.minus] = -gK
+    # auxiliary blocks (H_aa, paper Eq. 3-5 squared) and gradient
+    eye = np.eye(3)[:, :, None]
+    Un = U[:, on_n]  # (3, n0, K)
+    Ub = U[:, on_b]  # (3, G, 2, K)
+    nn = n[:, None] * n[None]
+    BB = B[:, None] * B[None]  # (3, 3, G, K)
+    r_nn = (n * n).sum(axis=0) - 1.0
+    r_bb = (B * B).sum(axis=0) - 1.0  # (G, K)
+    r_nb = (n[:, None] * B).sum(axis=0)
+    Hnn = 4.0 * nn + (Un[:, None] * Un[None]).sum(axis=2) + BB.sum(axis=2) + mu * eye
+    g_n = 2.0 * r_nn * n + (Un * rp[on_n]).sum(axis=1) + (r_nb * B).sum(axis=1)
+    Hbb = (4.0 * BB + (Ub[:, None] * Ub[None]).sum(axis=3) + nn[:, :, None]
+           + mu * eye[:, :, None])  # (3, 3, G, K)
+    gb = 2.0 * r_bb * B + (Ub * rp[on_b]).sum(axis=2) + r_nb * n[:, None]  # (3, G, K)
+    ga[:, 0:3] = g_n.T
+    ga[:, 3:3 + 3 * G] = gb.transpose(2, 1, 0).reshape(K, 3 * G)
     # the undamped auxiliary diagonals (the LM's Marquardt scaling)
-    ad = np.concatenate([np.einsum("kgii->kgi", Hbb).reshape(K, 3 * G),
-                         np.einsum("kii->ki", Hnn)], axis=1) - mu
+    ad = np.concatenate([np.einsum("iigk->gik", Hbb).reshape(3 * G, K),
+                         np.einsum("iik->ik", Hnn)], axis=0) - mu
     ad = ad[np.isfinite(ad)]
     ws.aux_diag_max = float(ad.max()) if ad.size else 0.0
-    Dinv = EN.inv3(Hbb.reshape(K * G, 3, 3)).reshape(K, G, 3, 3)
-    d = (Dinv @ n[:, None, :, None])[..., 0]  # (K, G, 3): D_F^-1 n
+    Dinv = EN.inv3(Hbb, last=True)
+    d = _mv(Dinv, n[:, None])  # (3, G, K): D_F^-1 n
     # eliminate the binormals: rank-one updates of the normal's block
-    sigma = np.einsum("kj,kgj->kg", n, d)
-    S = Hnn - np.einsum("kg,kgij->kij", sigma, BB)
-    Sinv = EN.inv3(S)
-    # kept for second right-hand sides with the same matrix (aux_solve)
-    ws.factors = (Sinv, Dinv, d)
-    # right-hand sides [Ja_p^T | g_a]: on n its rows' unit vectors, on b_F its two
-    Yn = np.zeros((K, 3, P + 1))
-    Yn[:, :, pl.on_n] = UnT
-    Yn[:, :, P] = g_n
-    Yb = np.zeros((K, G, 3, P + 1))
-    for k in range(G):
-        Yb[:, k, :, on_b[k]] = UbT[:, k].transpose(2, 0, 1)
-    Yb[:, :, :, P] = gb
-    zn, zb = _apply_inverse(aux, Sinv, Dinv, d, Yn, Yb)  # (K, 3, P+1), (K, G, 3, P+1)
-    Z[:, 0:3] = zn
-    Z[:, 3:3 + 3 * G] = zb.reshape(K, 3 * G, P + 1)
-    T = scratch.get("T", (K, P, P + 1))  # Ja_p Z
-    T[:, pl.on_n] = Un @ zn
-    T[:, on_b.ravel()] = (Ub @ zb).reshape(K, 2 * G, P + 1)
-    Wm = np.subtract(np.eye(P), T[:, :, :P], out=scratch.get("W", (K, P, P)))
-    t = rp - T[:, :, P]
+    sigma = (n[:, None] * d).sum(axis=0)
+    Sinv = EN.inv3(Hnn - (sigma * BB).sum(axis=2), last=True)
+    ws.factors = (Sinv, Dinv, d)  # kept for second right-hand sides (aux_solve)
+    zn_g, zb_g = _apply_inverse(ws.factors, B, g_n, gb)
+    zg_out[:, 0:3] = zn_g.T
+    zg_out[:, 3:3 + 3 * G] = zb_g.transpose(2, 1, 0).reshape(K, 3 * G)
+    # T = Ja_p H_aa^-1 Ja_p^T from the blocks of the arrowhead's inverse:
+    # [H^-1]_nn = S^-1, [H^-1]_nF = -S^-1 b_F d_F^T and
+    # [H^-1]_FF' = delta_FF' D_F^-1 + d_F (b_F . S^-1 b_F') d_F'^T,
+    # between the unit vectors u of the rows on n and on each b_F
+    s = _mv(Sinv[:, :, None], Un)  # (3, n0, K): S^-1 u
+    beta = _mv(Sinv[:, :, None], B)  # (3, G, K): S^-1 b_F
+    q = (d[:, :, None] * Ub).sum(axis=0)  # (G, 2, K): d_F . u
+    e = _mv(Dinv[:, :, :, None], Ub)  # (3, G, 2, K): D_F^-1 u
+    r = (B[:, :, None] * beta[:, None]).sum(axis=0)  # (G, G, K): b_F . S^-1 b_F'
+    T = scratch.get("T", (P, P, K))
+    T[on_n[:, None], on_n[None]] = (Un[:, :, None] * s[:, None]).sum(axis=0)
+    TnF = -(Un[:, :, None] * beta[:, None]).sum(axis=0)[:, :, None] * q[None]  # (n0, G, 2, K)
+    T[on_n[:, None, None], on_b[None]] = TnF
+    T[on_b[:, :, None], on_n[None, None]] = TnF.transpose(1, 2, 0, 3)
+    Tbb = q[:, :, None, None] * (r[:, None, :, None] * q[None, None])  # (G, 2, G, 2, K)
+    ue = (Ub[:, :, :, None] * e[:, :, None]).sum(axis=0)  # (G, 2, 2, K): u . D_F^-1 u'
+    for f in range(G):
+        Tbb[f, :, f] += ue[f]
+    T[on_b[:, :, None, None], on_b[None, None]] = Tbb
+    zall = np.concatenate([zn_g[None], zb_g.transpose(1, 0, 2)], axis=0)  # (1 + G, 3, K)
+    t = rp - (U * zall[pl.blk].transpose(1, 0, 2)).sum(axis=0)  # rp - Ja_p zg (P, K)
+    Wm = scratch.get("W", (K, P, P))
+    np.negative(T.transpose(2, 0, 1), out=Wm)
+    Wm[:, rows, rows] += 1.0
     J = Jp.reshape(K, P, 21)
     JT = scratch.get("JT", (K, 21, P))
     JT[:] = J.transpose(0, 2, 1)  # contiguous: batched matmul is much faster
     np.matmul(JT, np.matmul(Wm, J, out=scratch.get("WJ", (K, P, 21))), out=M_out)
-    np.matmul(JT, t[:, :, None], out=rhs_out[:, :, None])
+    np.matmul(JT, t.T[:, :, None], out=rhs_out[:, :, None])
     np.negative(rhs_out, out=rhs_out)
-    np.matmul(JT, rp[:, :, None], out=gp_out[:, :, None])
+    np.matmul(JT, rp.T[:, :, None], out=gp_out[:, :, None])
+
+
+def aux_step(ws: Workspace, aux, pl: Plan, jdp, zg):
+    """The auxiliaries' back substitution da = -(zg + H_aa^-1 Ja_p^T jdp)
+    (K, A), with the factors and unit vectors of the last
+    :func:`local_blocks` call that used ``ws``; jdp (K, P) = Jp dp."""
+    return -(zg + aux_solve(ws, aux, _ja_p_t(ws.units, pl, jdp, aux.shape[1])))
+
+
+def _ja_p_t(U, pl: Plan, y, A):
+    """Ja_p^T y (K, A) for values y (K, P) of the position rows: on each
+    row's auxiliary block its unit vector times its value."""
+    Uy = U * y.T  # (3, P, K)
+    out = np.zeros((A // 3, 3, y.shape[0]))
+    for a, blk in enumerate(pl.blk):
+        out[blk] += Uy[:, a]
+    return out.reshape(A, -1).T
 
 
 # ---------------------------------------------------------------------------
@@ -240,46 +288,43 @@ def _aux_rows(lay: EN.Layout):
 
 
 def aux_jt(aux, lay: EN.Layout, pl: Plan, U, v):
-    """Ja^T v per vertex (K, A) for residual values v (K, R); U (K, P, 3) the
-    unit vectors of the position rows (``Workspace`` "U" of the last call)."""
-    K = aux.shape[0]
+    """Ja^T v per vertex (K, A) for residual values v (K, R); U (3, P, K) the
+    unit vectors of the position rows (``Workspace.units`` of the last call)."""
     G = len(lay.geo)
-    n = aux[:, 0:3]
     nn_row, bb_rows, nb_rows = _aux_rows(lay)
-    vp = v[:, lay.pos_rows]
-    out = np.empty((K, 3 + 3 * G))
-    yn = 2.0 * v[:, nn_row, None] * n + np.einsum("kpj,kp->kj", U[:, pl.on_n], vp[:, pl.on_n])
+    out = _ja_p_t(U, pl, v[:, lay.pos_rows], 3 + 3 * G)
+    n = aux[:, 0:3]
+    out[:, 0:3] += 2.0 * v[:, nn_row, None] * n
     for g in range(G):
         b = aux[:, 3 + 3 * g:6 + 3 * g]
-        on = pl.on_b[g]
-        yn += v[:, nb_rows[g], None] * b
-        out[:, 3 + 3 * g:6 + 3 * g] = (2.0 * v[:, bb_rows[g], None] * b
-                                       + np.einsum("kpj,kp->kj", U[:, on], vp[:, on])
-                                       + v[:, nb_rows[g], None] * n)
-    out[:, 0:3] = yn
+        out[:, 0:3] += v[:, nb_rows[g], None] * b
+        out[:, 3 + 3 * g:6 + 3 * g] += 2.0 * v[:, bb_rows[g], None] * b + v[:, nb_rows[g], None] * n
     return out
 
 
 def aux_solve(ws: Workspace, aux, y):
     """H_aa^-1 y (K, A) with the auxiliary blocks (and damping) of the last
     :func:`local_blocks` call that used the workspace ``ws``."""
-    Sinv, Dinv, d = ws.factors
-    K, G = Dinv.shape[0], Dinv.shape[1]
-    zn, zb = _apply_inverse(aux, Sinv, Dinv, d, y[:, 0:3, None],
-                            y[:, 3:3 + 3 * G].reshape(K, G, 3, 1))
-    return np.concatenate([zn[:, :, 0], zb.reshape(K, 3 * G)], axis=1)
+    K, A = aux.shape
+    G = A // 3 - 1
+    B = _vertex_last(aux, G)[1:].transpose(1, 0, 2)
+    Y3 = _vertex_last(y, G)
+    zn, zb = _apply_inverse(ws.factors, B, Y3[0], Y3[1:].transpose(1, 0, 2))
+    return np.concatenate([zn[None], zb.transpose(1, 0, 2)]).reshape(A, K).T
 
 
 def aux_jp(U, pl: Plan, y):
-    """Ja_p y (K, P): each position row's unit vector dotted with its block of y (K, A)."""
-    blk = np.stack([y[:, 3 * k:3 * k + 3] for k in pl.blk], axis=1)  # (K, P, 3)
-    return np.einsum("kpj,kpj->kp", U, blk)
+    """Ja_p y (K, P): each position row's unit vector (U (3, P, K)) dotted
+    with its block of y (K, A)."""
+    Y3 = _vertex_last(y, y.shape[1] // 3 - 1)
+    return (U * Y3[pl.blk].transpose(1, 0, 2)).sum(axis=0).T
 
 
 def jac_vec(aux, lay: EN.Layout, pl: Plan, U, jdp, da):
     """J h (K, R) of the web residuals for a step h = (dp, da): ``jdp`` (K, P)
     the position part Jp dp of the position rows (the step's back
-    substitution has it), da (K, A) the auxiliary step."""
+    substitution has it), da (K, A) the auxiliary step; U (3, P, K) as
+    :func:`aux_jt`."""
     K = aux.shape[0]
     n, dn = aux[:, 0:3], da[:, 0:3]
     out = np.empty((K, lay.n_res))
@@ -298,7 +343,7 @@ def diagonals(X, aux, lay: EN.Layout, pl: Plan):
     per interior vertex and stencil position dof (K, 21), and the largest
     auxiliary diagonal entry (float; 0 for no vertices)."""
     K = lay.K
-    U, _, g = _position_rows(X, aux, lay, pl)
+    U, _, g = _position_rows(X, _vertex_last(aux, len(lay.geo)), lay, pl)
     n = aux[:, 0:3]
     d = np.zeros((K, 7, 3))
     auxd = [4.0 * n * n]
@@ -307,8 +352,9 @@ def diagonals(X, aux, lay: EN.Layout, pl: Plan):
         auxd[0] = auxd[0] + b * b
         auxd.append(4.0 * b * b + n * n)
     for a in range(pl.blk.size):
-        d[:, pl.plus[a]] += g[:, a] ** 2
-        d[:, pl.minus[a]] += g[:, a] ** 2
-        auxd[pl.blk[a]] = auxd[pl.blk[a]] + U[:, a] ** 2
+        g2 = g[:, a].T ** 2
+        d[:, pl.plus[a]] += g2
+        d[:, pl.minus[a]] += g2
+        auxd[pl.blk[a]] = auxd[pl.blk[a]] + U[:, a].T ** 2
     amax = max((float(a.max()) for a in auxd if a.size), default=0.0)
     return d.reshape(K, 21), amax

@@ -36,13 +36,14 @@ def blocks(X, aux, lay, pl, mu, ws=None):
     ws = ws or schur.Workspace()
     Jp = np.zeros((K, Pn, 7, 3))
     out = (np.empty((K, 21, 21)), np.empty((K, 21)), np.empty((K, 21)), np.empty((K, A)),
-           np.empty((K, A, Pn + 1)))
+           np.empty((K, A)))
     schur.local_blocks(X, aux, lay, pl, mu, Jp, out, ws)
     return out, Jp, ws
 
 
 def dense_blocks(X, aux, lay, mu):
-    """M, rhs, gp, ga, Z per vertex from the full Jacobians and a dense solve."""
+    """M, rhs, gp, ga, Z per vertex from the full Jacobians and a dense solve
+    (Z = H_aa^-1 [Ja_p^T | g_a], K x A x (P + 1))."""
     r, Jp, Ja = EN.residuals(X, aux, lay)
     K, R, A = Ja.shape
     pos = lay.pos_rows
@@ -70,14 +71,20 @@ def test_local_blocks_match_the_dense_elimination(kind, mu):
     _, Jp, ws = blocks(X + 0.01, aux * 1.1, lay, pl, mu)
     K, A, Pn = lay.K, lay.n_aux, pl.blk.size
     out = (np.empty((K, 21, 21)), np.empty((K, 21)), np.empty((K, 21)), np.empty((K, A)),
-           np.empty((K, A, Pn + 1)))
+           np.empty((K, A)))
     schur.local_blocks(X, aux, lay, pl, mu, Jp, out, ws)
-    ref = dense_blocks(X, aux, lay, mu)
-    for name, got, want in zip(("M", "rhs", "gp", "ga", "Z"), out, ref):
+    M, rhs, gp, ga, Z = dense_blocks(X, aux, lay, mu)
+    for name, got, want in zip(("M", "rhs", "gp", "ga", "zg"), out, (M, rhs, gp, ga, Z[:, :, -1])):
         scale = np.abs(want).max()
         np.testing.assert_allclose(got, want, rtol=0, atol=1e-9 * scale, err_msg=name)
+    # the auxiliaries' back substitution: da = -(zg + H_aa^-1 Ja_p^T jdp)
+    jdp = np.random.default_rng(3).normal(size=(K, Pn))
+    want = -(Z[:, :, -1] + np.einsum("kap,kp->ka", Z[:, :, :-1], jdp))
+    np.testing.assert_allclose(schur.aux_step(ws, aux, pl, jdp, out[4]), want, rtol=0,
+                               atol=1e-9 * np.abs(want).max())
     _, Jfull, _ = EN.residuals(X, aux, lay)
-    np.testing.assert_array_equal(Jp, Jfull[:, lay.pos_rows])
+    want = Jfull[:, lay.pos_rows]
+    np.testing.assert_allclose(Jp, want, rtol=0, atol=1e-13 * np.abs(want).max())
 
 
 def test_solver_steps_do_not_depend_on_the_chunking(monkeypatch):
@@ -107,7 +114,7 @@ def test_second_right_hand_sides_and_diagonals_match_the_dense_blocks(kind):
     _, _, ws = blocks(X, aux, lay, pl, mu)
     r, Jp, Ja = EN.residuals(X, aux, lay)
     v = rng.normal(size=r.shape)
-    U = ws.get("U", (K, Pn, 3))
+    U = ws.units
     y0 = schur.aux_jt(aux, lay, pl, U, v)
     np.testing.assert_allclose(y0, np.einsum("kra,kr->ka", Ja, v), rtol=1e-12, atol=1e-12)
     H = np.einsum("kra,krb->kab", Ja, Ja) + mu * np.eye(A)
@@ -129,7 +136,7 @@ def test_jacobian_vector_product_matches_the_dense_jacobian(kind):
     dX = rng.normal(size=X.shape)
     da = rng.normal(size=aux.shape)
     jdp = np.einsum("kpj,kj->kp", Jbuf.reshape(K, Pn, 21), dX[lay.S].reshape(K, 21))
-    got = schur.jac_vec(aux, lay, pl, ws.get("U", (K, Pn, 3)), jdp, da)
+    got = schur.jac_vec(aux, lay, pl, ws.units, jdp, da)
     _, Jp, Ja = EN.residuals(X, aux, lay)
     want = np.einsum("krsj,ksj->kr", Jp, dX[lay.S]) + np.einsum("kra,ka->kr", Ja, da)
     np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12 * np.abs(want).max())
