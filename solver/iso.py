@@ -127,6 +127,57 @@ def iso_residuals(X, quads, ref, jac=True):
     return r, J
 
 
+def _quad_block():
+    """The (144, 27) map from a quad's three 3 x 3 matrices (``Pa``, ``Pb``,
+    ``C``, :func:`quad_block_parts`) to its Gauss-Newton block J^T J, 12 x 12
+    in (vertex i, coordinate k, vertex j, coordinate l) order.
+
+    With a = v0 - v2 and b = v1 - v3 the residual rows are
+    r02: (2a, 0, -2a, 0), r13: (0, 2b, 0, -2b), rd: (b, a, -b, -a), so the
+    vertex blocks are +-Pa = 4 a a^T + b b^T on (v0, v2), +-Pb = 4 b b^T + a a^T
+    on (v1, v3) and +-C = b a^T (or C^T) between the two diagonals."""
+    E = np.zeros((4, 3, 4, 3, 27))
+    k, l = np.meshgrid(np.arange(3), np.arange(3), indexing="ij")
+
+    def put(i, j, part, sign):
+        E[i, k, j, l, 9 * part + 3 * k + l] = sign
+        if i != j:  # the mirrored block holds the transpose
+            E[j, l, i, k, 9 * part + 3 * k + l] = sign
+
+    for part, (u, w) in ((0, (0, 2)), (1, (1, 3))):
+        put(u, u, part, 1.0)
+        put(w, w, part, 1.0)
+        put(u, w, part, -1.0)
+    for i, j, sign in ((0, 1, 1.0), (0, 3, -1.0), (2, 1, -1.0), (2, 3, 1.0)):
+        put(i, j, 2, sign)
+    return E.reshape(144, 27)
+
+
+QUAD_BLOCK = _quad_block()
+
+
+def quad_block_parts(X, quads, ref, w):
+    """What the quads' Gauss-Newton blocks of w E_iso are made of, without
+    forming them: ``parts`` (Q, 27) = w (Pa, Pb, C) flattened (see
+    :func:`_quad_block`; ``QUAD_BLOCK @ parts[q]`` is quad q's J^T J) and the
+    gradient J^T r (Q, 12) per quad vertex; X (N, 3) in internal units."""
+    a = X[quads[:, 0]] - X[quads[:, 2]]
+    b = X[quads[:, 1]] - X[quads[:, 3]]
+    aa = a[:, :, None] * a[:, None, :]
+    bb = b[:, :, None] * b[:, None, :]
+    parts = np.empty((quads.shape[0], 3, 3, 3))
+    np.add(4.0 * aa, bb, out=parts[:, 0])
+    np.add(4.0 * bb, aa, out=parts[:, 1])
+    np.multiply(b[:, :, None], a[:, None, :], out=parts[:, 2])
+    parts *= w
+    r0 = np.einsum("qj,qj->q", a, a) - ref[0]
+    r1 = np.einsum("qj,qj->q", b, b) - ref[1]
+    r2 = np.einsum("qj,qj->q", a, b) - ref[2]
+    g0 = w * (2.0 * r0[:, None] * a + r2[:, None] * b)  # on v0; v2 has -g0
+    g1 = w * (2.0 * r1[:, None] * b + r2[:, None] * a)  # on v1; v3 has -g1
+    return parts.reshape(-1, 27), np.concatenate([g0, g1, -g0, -g1], axis=1)
+
+
 class IsoSolver(OPT.Solver):
     """Gauss-Newton / LM on w_iso E_iso + the solver's linear terms.
 
@@ -152,6 +203,7 @@ class IsoSolver(OPT.Solver):
         self.pcg_iterations = int(PCG_ITERATIONS if pcg_iterations is None else pcg_iterations)
         self.quads = W.quad_faces(problem.m, problem.n)
         self._reference = reference
+        self._parts = None  # (X, quad_block_parts at X)
         kw.pop("energy", None)
         # no auxiliaries: an empty (Q, 0) block keeps the base class's bookkeeping
         super().__init__(problem, P0, aux=np.zeros((self.quads.shape[0], 0)), rule=rule,
@@ -169,17 +221,16 @@ class IsoSolver(OPT.Solver):
         H = self._system_linear()
         pairs = (np.concatenate([a, H.row]), np.concatenate([b, H.col]))
         self.sys = linsys.make_system(self.problem.m, self.problem.n, pairs, backend)
-        if self.fair_hessian == "majorized" and not hasattr(self.sys, "csr"):
-            # PCG needs products with the stored matrix (block storage back
-            # ends); the others factorize the exact system
-            self.fair_hessian = "exact"
-            return self._build_system(backend)
         Q = q.shape[0]
         Sa = np.repeat(q[:, :, None], 4, axis=2)
         Sb = np.repeat(q[:, None, :], 4, axis=1)
         idx = self.sys.block_index(Sa, Sb)  # (Q, 4, 4, 3, 3)
-        self.scatter = OPT.scatter_matrix(idx.transpose(0, 1, 3, 2, 4).reshape(Q, -1),
-                                          self.sys.size)
+        # the quads' 12 x 12 blocks are fixed signed copies of 27 numbers
+        # (quad_block_parts): the scatter takes those directly
+        blocks = OPT.scatter_matrix(idx.transpose(0, 1, 3, 2, 4).reshape(Q, -1), self.sys.size)
+        self.scatter = (blocks @ sp.kron(sp.identity(Q, format="csr"),
+                                         sp.csr_matrix(QUAD_BLOCK), format="csr")).tocsr()
+        self.scatter.eliminate_zeros()
         self._refresh_linear()
         self.idx_diag = self.sys.diag_index()
         self.dof_local = (3 * q[:, :, None] + np.arange(3)).reshape(Q, -1)
@@ -218,18 +269,35 @@ class IsoSolver(OPT.Solver):
         E["E_iso"] = E["E_c"] / self.w_iso
         return E
 
+    def _quad_parts(self):
+        """quad_block_parts at the current state, computed once per state
+        (the LM's linearization and its trials' assembly share them)."""
+        if self._parts is None or self._parts[0] is not self.X:
+            self._parts = (self.X,) + quad_block_parts(self.X, self.quads, self.ref, self.w_iso)
+        return self._parts[1:]
+
+    def _linearization(self):
+        """As :meth:`Solver._linearization`, without the residual Jacobian
+        when there is no geodesic acceleration to use it: the Marquardt
+        scaling's diagonal of J^T J is the diagonal of the quads' blocks."""
+        if self.accelerate:
+            return super()._linearization()
+        X, _, r = self._E.get("_r", (None, None, None))
+        if X is not self.X:
+            r = self._residuals(self.X, self.aux, jac=False)
+        parts = self._quad_parts()[0].reshape(-1, 3, 3, 3)
+        dPa = np.einsum("qii->qi", parts[:, 0])
+        dPb = np.einsum("qii->qi", parts[:, 1])
+        self._update_scaling(np.concatenate([dPa, dPb, dPa, dPb], axis=1), 0.0)
+        return OPT._Linearization(r, np.arange(r.shape[1]))
+
     def _assemble(self, mu_p, mu_a):
-        r, J, _ = self._residuals(self.X, self.aux)
-        Q = r.shape[0]
-        J = J.reshape(Q, 3, 12)
-        JT = np.ascontiguousarray(J.transpose(0, 2, 1))
-        Hq = JT @ J  # (Q, 12, 12)
-        gq = np.einsum("qri,qr->qi", J, r)
+        parts, gq = self._quad_parts()
         N3 = 3 * self.problem.m * self.problem.n
-        data = self.scatter @ Hq.reshape(-1)
+        data = self.scatter @ parts.reshape(-1)
         g = np.bincount(self.dof_local.ravel(), weights=gq.ravel(), minlength=N3)
         g += self._add_common_terms(data, mu_p)
-        return data, -g, g, np.zeros((Q, 0))
+        return data, -g, g, np.zeros((self.quads.shape[0], 0))
 
     def _solve_step(self, mu_p, mu_a):
         t0 = time.perf_counter()
@@ -237,29 +305,34 @@ class IsoSolver(OPT.Solver):
         t1 = time.perf_counter()
         dp = self.sys.solve(data, rhs)
         if self._fair_correction is not None and self.pcg_iterations > 0:
-            dp = self._pcg(data, rhs, dp)
+            dp = self._pcg(dp)
         t2 = time.perf_counter()
         self.timing["assembly"] += t1 - t0
         self.timing["solve"] += t2 - t1
         return dp.reshape(-1, 3), np.zeros_like(self.aux), g, ga
 
-    def _pcg(self, data, rhs, x):
-        """Conjugate gradients on the exact system (factorized matrix plus the
-        fairness correction) from x, preconditioned by the factor of the last
-        solve; ``pcg_iterations`` iterations, fewer if the residual vanishes."""
-        A = self.sys.csr(data)
+    def _pcg(self, x):
+        """Conjugate gradients on the exact system F + C (F the factorized
+        matrix, C the fairness correction) from x = F^-1 rhs, preconditioned
+        by F's factor from the last solve; ``pcg_iterations`` iterations, fewer
+        if the residual vanishes.
+
+        Products with F are never formed: F x = rhs gives the first residual
+        r = -C x, and each direction p = z + beta p' with F z = r has
+        F p = r + beta F p' (so an iteration costs one solve with the factor
+        and a product with the sparse C)."""
         C = self._fair_correction
 
-        def mul(p):
-            return A @ p + (C @ p.reshape(-1, 3)).ravel()
+        def cmul(p):
+            return (C @ p.reshape(-1, 3)).ravel()
 
-        r = rhs - mul(x)
+        r = -cmul(x)
         z = self.sys.solve_again(r)
-        p, rz = z.copy(), float(r @ z)
+        p, Fp, rz = z, r.copy(), float(r @ z)
         for it in range(self.pcg_iterations):
             if not rz > 0.0:  # converged (or breakdown): keep x
                 break
-            Ap = mul(p)
+            Ap = Fp + cmul(p)
             pAp = float(p @ Ap)
             if not pAp > 0.0:
                 break
@@ -270,7 +343,9 @@ class IsoSolver(OPT.Solver):
             r = r - a * Ap
             z = self.sys.solve_again(r)
             rz_new = float(r @ z)
-            p = z + (rz_new / rz) * p
+            beta = rz_new / rz
+            p = z + beta * p
+            Fp = r + beta * Fp
             rz = rz_new
         return x
 

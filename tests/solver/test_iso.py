@@ -53,6 +53,51 @@ def test_residual_jacobian_by_finite_differences():
                 np.testing.assert_allclose(J[f, :, a, k], fd, atol=1e-7)
 
 
+def test_quad_blocks_are_the_gauss_newton_blocks():
+    """The assembly's closed form: QUAD_BLOCK expands each quad's 27 numbers
+    to w J^T J (12 x 12) of the finite-difference-checked Jacobian above, and
+    the gradient is w J^T r; the assembled system matches a scatter of the
+    dense blocks, and the linearization's Marquardt diagonal is J^T J's."""
+    rng = np.random.default_rng(4)
+    X = an.sphere_ggg(5, 6).reshape(-1, 3) + rng.normal(scale=0.01, size=(30, 3))
+    q = W.quad_faces(5, 6)
+    ref = ISO.diagonal_frame(an.sphere_ggg(5, 6), q)
+    r, J = ISO.iso_residuals(X, q, ref)
+    J = J.reshape(-1, 3, 12)
+    w = 1.7
+    H = w * np.einsum("qri,qrj->qij", J, J)
+    parts, g = ISO.quad_block_parts(X, q, ref, w)
+    got = np.einsum("ep,qp->qe", ISO.QUAD_BLOCK, parts).reshape(-1, 12, 12)
+    np.testing.assert_allclose(got, H, rtol=0, atol=1e-14 * np.abs(H).max())
+    np.testing.assert_allclose(g, w * np.einsum("qri,qr->qi", J, r), rtol=0, atol=1e-15)
+    # through a solver: its storage against the dense blocks' scatter
+    P = an.sphere_ggg(5, 6) + rng.normal(scale=0.01, size=(5, 6, 3))
+    pb = OPT.Problem("GGG", 5, 6, 0.1, appro_ids=np.arange(6), appro_pos=P[0])
+    s = ISO.IsoSolver(pb, an.sphere_ggg(5, 6), w_iso=w, rule="lm")
+    s.X = s._to_internal(P.reshape(-1, 3))
+    data, rhs, *_ = s._assemble(0.0, 0.0)
+    r, J, _ = s._residuals(s.X, s.aux)
+    J = J.reshape(-1, 3, 12)
+    Hq = np.einsum("qri,qrj->qij", J, J)
+    idx = s.sys.block_index(np.repeat(q[:, :, None], 4, axis=2), np.repeat(q[:, None, :], 4, axis=1))
+    dense = np.bincount(idx.transpose(0, 1, 3, 2, 4).ravel(), weights=Hq.ravel(),
+                        minlength=s.sys.size + 1)[:s.sys.size]
+    np.testing.assert_allclose(data[:s.sys.size] - s.data_lin[:s.sys.size], dense, rtol=0,
+                               atol=1e-13 * np.abs(dense).max())
+    # the Marquardt diagonal without the Jacobian (no acceleration) is the
+    # one the Jacobian gives
+    scales = []
+    for accelerate in (True, False):
+        t = ISO.IsoSolver(pb, an.sphere_ggg(5, 6), w_iso=w, rule="lm")
+        t.X = s.X.copy()
+        t._E = t._energy(t.X, t.aux)
+        t.accelerate = accelerate
+        lin = t._linearization()
+        np.testing.assert_allclose(lin.r, r, rtol=0, atol=1e-15)
+        scales.append(t.scale_pos)
+    np.testing.assert_allclose(scales[1], scales[0], rtol=1e-13, atol=0)
+
+
 def test_reference_is_per_face():
     """P10: the reference code uses face 0's dot product for every face; here
     each face keeps its own, so a web whose faces differ starts at E_iso = 0."""
@@ -211,9 +256,9 @@ def test_isometric_step_is_the_exact_gauss_newton_step():
     assert mf.fair_hessian == "majorized"
     dp, *_ = mf._solve_step(mf.mu_pos, mf.mu_aux)
     np.testing.assert_allclose(dp, ref, rtol=1e-7, atol=1e-9 * np.abs(ref).max())
-    # a back end without products with the stored matrix factorizes the exact system
-    b = ISO.IsoSolver(pb, P, backend="banded")
-    assert b.fair_hessian == "exact"
+    # PCG needs only solves with the factor: every back end takes the majorized system
+    b = ISO.IsoSolver(pb, P, backend="banded", pcg_iterations=60)
+    assert b.fair_hessian == "majorized"
     dp, *_ = b._solve_step(b.mu_pos, b.mu_aux)
     np.testing.assert_allclose(dp, ref, rtol=1e-7, atol=1e-9 * np.abs(ref).max())
     with pytest.raises(ValueError):
