@@ -316,12 +316,16 @@ class Solver:
         H = self.H_lin
         pairs = (np.concatenate([a, H.row]), np.concatenate([b, H.col]))
         self.sys = linsys.make_system(pb.m, pb.n, pairs, backend)
-        # scatter index of the local 21x21 Schur blocks of every interior vertex
-        Sa = np.repeat(S[:, :, None], 7, axis=2)  # (K, 7, 7): row vertex
-        Sb = np.repeat(S[:, None, :], 7, axis=1)  # column vertex
-        idx = self.sys.block_index(Sa, Sb)  # (K, 7, 7, 3, 3)
-        self.scatter = scatter_matrix(idx.transpose(0, 1, 3, 2, 4).reshape(S.shape[0], -1),
-                                      self.sys.size)
+        # scatter of the per-vertex Schur blocks M_st (slot pairs s <= t,
+        # vertex-last: schur.local_blocks) into the storage: each as the
+        # block (S_s, S_t) and, for s != t, transposed as (S_t, S_s), where
+        # the storage keeps them (a symmetric storage keeps one of the two)
+        s_, t_ = np.array(schur.SLOT_PAIRS).T
+        direct = self.sys.block_index(S[:, s_], S[:, t_])  # (K, 28, 3, 3)
+        mirror = self.sys.block_index(S[:, t_], S[:, s_]).transpose(0, 1, 3, 2)
+        mirror[:, s_ == t_] = self.sys.size  # a diagonal block only once
+        self.scatter = sum(scatter_matrix(i.transpose(1, 2, 3, 0).reshape(1, -1), self.sys.size)
+                           for i in (direct, mirror)).tocsr()
         self._refresh_linear()
         self.idx_diag = self.sys.diag_index()
         # per-vertex blocks are computed in chunks that stay in cache (a
@@ -436,33 +440,29 @@ class Solver:
     def _assemble(self, mu_p, mu_a):
         """Schur-reduced normal equations at the current state.
 
-        Returns (data, rhs, zg, Jp, g_full_p, ga): storage data of
+        Returns (data, rhs, zg, g_full_p, ga): storage data of
         S = H_pp - H_pa H_aa^-1 H_ap, its right-hand side, and what the
-        auxiliaries' back substitution needs besides the factors the
-        per-vertex workspaces keep (see :meth:`_local_blocks`):
+        auxiliaries' back substitution needs besides the factors and
+        Jacobians the per-vertex workspaces keep (see :meth:`_local_blocks`):
         da = -(zg + H_aa^-1 Ja_p^T (Jp dp_loc)).
         """
         K, A = self.lay.K, self.aux.shape[1]
-        Pn = len(self._pos_rows) if self.energy == "osculating" else 3  # E_angle: 3 residuals
         # the per-vertex arrays are reused from iteration to iteration
-        # (schur.Workspace); what is returned lives until the next assembly.
-        # The position Jacobian is written at fixed entries only, so its
-        # buffer is zeroed once.
+        # (schur.Workspace); what is returned lives until the next assembly
         ws = self._ws
-        M = ws.get("M", (K, 21, 21))
+        M = ws.get("M", (len(schur.SLOT_PAIRS), 3, 3, K))
         rhs_loc = ws.get("rhs_loc", (K, 21))
         gp = ws.get("gp", (K, 21))
         ga = ws.get("ga", (K, A))
         zg = ws.get("zg", (K, A))
-        Jpos = ws.get("Jpos", (K, Pn, 21))
         for sl, sub in self._chunks:
-            self._local_blocks(sub, sl, mu_a, M[sl], rhs_loc[sl], gp[sl], ga[sl], zg[sl], Jpos[sl])
+            self._local_blocks(sub, sl, mu_a, M[..., sl], rhs_loc[sl], gp[sl], ga[sl], zg[sl])
         data = self.scatter @ M.reshape(-1)
         g_common = self._add_common_terms(data, mu_p)
         N3 = 3 * self.problem.m * self.problem.n
         rhs = np.bincount(self.dof_local.ravel(), weights=rhs_loc.ravel(), minlength=N3) - g_common
         g_full_p = np.bincount(self.dof_local.ravel(), weights=gp.ravel(), minlength=N3) + g_common
-        return data, rhs, zg, Jpos, g_full_p, ga
+        return data, rhs, zg, g_full_p, ga
 
     def _add_common_terms(self, data, mu_p):
         """Add the terms every energy shares to the storage ``data``: the
@@ -482,7 +482,7 @@ class Solver:
             np.add.at(g, dofs, gg.ravel())
         return g
 
-    def _local_blocks(self, lay, sl, mu_a, M, rhs_loc, gp, ga, zg, Jpos):
+    def _local_blocks(self, lay, sl, mu_a, M, rhs_loc, gp, ga, zg):
         """Per-vertex Schur blocks of the interior vertices ``sl`` (layout
         ``lay``), written into the given output slices.
 
@@ -490,45 +490,57 @@ class Solver:
         and Ja_p its auxiliary part, H_pa = Jp^T Ja_p, so the Schur complement
         is M = Jp^T (I - Ja_p H_aa^-1 Ja_p^T) Jp: a P x P weight between two
         thin products instead of 21 x A x 21 (P = 8 of 15 residuals for GGG).
-        Stored for the back substitution: zg = H_aa^-1 g_a (K, A), Jp
-        (K, P, 21) and, in the vertex range's workspace, the factors of
-        H_aa. E_c goes through the closed-form
+        Stored for the back substitution: zg = H_aa^-1 g_a (K, A) and, in
+        the vertex range's workspace, the factors of H_aa and the position
+        Jacobian. M holds the blocks of :data:`solver.schur.SLOT_PAIRS`
+        (28, 3, 3, K). E_c goes through the closed-form
         elimination of :mod:`solver.schur`; E_angle has no auxiliaries, so
         its blocks are plain Jp^T Jp."""
         if self.energy == "osculating":
-            K = Jpos.shape[0]
             schur.local_blocks(self.X, self.aux[sl], lay, self._plan, mu_a,
-                               Jpos.reshape(K, -1, 7, 3), (M, rhs_loc, gp, ga, zg),
-                               self._ws_chunk[sl.start], self._ws_scratch)
+                               (M, rhs_loc, gp, ga, zg), self._ws_chunk[sl.start],
+                               self._ws_scratch)
             return
         r, Jp, _ = self._residuals(self.X, self.aux[sl], lay)
         K, R = r.shape
-        Jp = Jpos[:] = Jp.reshape(K, R, 21)
+        Jp = Jp.reshape(K, R, 21)
         JpT = np.ascontiguousarray(Jp.transpose(0, 2, 1))  # contiguous: batched matmul is 10x faster
         gp[:] = (JpT @ r[:, :, None])[:, :, 0]
-        M[:] = JpT @ Jp
+        full = (JpT @ Jp).reshape(K, 7, 3, 7, 3)
+        for p, (s, t) in enumerate(schur.SLOT_PAIRS):
+            M[p] = full[:, s, :, t, :].transpose(1, 2, 0)
         rhs_loc[:] = -gp
 
     def _solve_step(self, mu_p, mu_a):
         t0 = time.perf_counter()
-        data, rhs, zg, Jp, gp, ga = self._assemble(mu_p, mu_a)
+        data, rhs, zg, gp, ga = self._assemble(mu_p, mu_a)
         t1 = time.perf_counter()
         dp = self.sys.solve(data, rhs)
-        jdp = np.einsum("kpj,kj->kp", Jp, dp[self.dof_local])
-        da = self._aux_back_substitution(jdp, zg)
-        self._jdp = jdp  # Jp dp: the position part of J h (the LM acceleration)
+        if self.aux.shape[1]:
+            jdp = self._jp_mul(dp)
+            da = self._aux_back_substitution(jdp, zg)
+            self._jdp = jdp  # Jp dp: the position part of J h (the LM acceleration)
+        else:  # E_angle: no auxiliaries, and its LM keeps its own Jacobian
+            da = np.empty_like(self.aux)
         t2 = time.perf_counter()
         self.timing["assembly"] += t1 - t0
         self.timing["solve"] += t2 - t1
         return dp.reshape(-1, 3), da, gp, ga
+
+    def _jp_mul(self, x):
+        """Jp x (K, P) of E_c's position rows for positions x (3N,), with the
+        Jacobians of the last assembly."""
+        xl = x[self.dof_local]
+        out = np.empty((xl.shape[0], len(self._pos_rows)))
+        for sl, _ in self._chunks:
+            out[sl] = schur.jp_mul(self._ws_chunk[sl.start].grads, self._plan, xl[sl])
+        return out
 
     def _aux_back_substitution(self, jdp, zg):
         """The auxiliaries' part of a step, da = -(zg + H_aa^-1 Ja_p^T jdp)
         (K, A), per vertex range with the factors of the last assembly;
         jdp (K, P) = Jp dp of the step's positions."""
         da = np.empty_like(self.aux)
-        if da.shape[1] == 0:  # E_angle: no auxiliaries
-            return da
         for sl, _ in self._chunks:
             da[sl] = schur.aux_step(self._ws_chunk[sl.start], self.aux[sl], self._plan,
                                     jdp[sl], zg[sl])
@@ -697,8 +709,9 @@ class Solver:
                 # later: those of the last assembly (the state one iteration
                 # back), which it computed anyway; a running maximum lags
                 # little, and a separate pass cost ~1.5 ms an iteration
-                Jp = self._ws.get("Jpos", (K, len(self._pos_rows), 21))
-                d = np.einsum("kpj,kpj->kj", Jp, Jp)
+                d = np.empty((K, 21))
+                for sl, _ in self._chunks:
+                    d[sl] = schur.jp_diag(self._ws_chunk[sl.start].grads, self._plan)
                 amax = max(self._ws_chunk[sl.start].aux_diag_max for sl, _ in self._chunks)
             self._update_scaling(d, amax)
             return lin
@@ -782,7 +795,6 @@ class Solver:
             rhs = -np.bincount(self.dof_local.ravel(),
                                weights=np.einsum("kpj,kp->kj", lin.Jp, w).ravel(), minlength=N3)
             return self.sys.solve_again(rhs).reshape(-1, 3), np.zeros_like(self.aux)
-        Jp = self._ws.get("Jpos", (K, len(self._pos_rows), 21))
         y = np.empty((K, A))
         w = v[:, self._pos_rows]
         for sl, sub in self._chunks:
@@ -790,11 +802,12 @@ class Solver:
             y[sl] = schur.aux_solve(ws, self.aux[sl], schur.aux_jt(self.aux[sl], sub, self._plan,
                                                                    ws.units, v[sl]))
             w[sl] -= schur.aux_jp(ws.units, self._plan, y[sl])
-        rhs = -np.bincount(self.dof_local.ravel(),
-                           weights=np.einsum("kpj,kp->kj", Jp, w).ravel(), minlength=N3)
+        jtw = np.empty((K, 21))
+        for sl, _ in self._chunks:
+            jtw[sl] = schur.jpt_mul(self._ws_chunk[sl.start].grads, self._plan, w[sl])
+        rhs = -np.bincount(self.dof_local.ravel(), weights=jtw.ravel(), minlength=N3)
         xp = self.sys.solve_again(rhs)
-        jx = np.einsum("kpj,kj->kp", Jp, xp[self.dof_local])
-        return xp.reshape(-1, 3), self._aux_back_substitution(jx, y)
+        return xp.reshape(-1, 3), self._aux_back_substitution(self._jp_mul(xp), y)
 
     # ----------------------------------------------------------------- run
     def iterate(self, iterations: int = 20, tolerance: float = 1e-5, rtol: float = 1e-10,

@@ -80,9 +80,12 @@ class Workspace:
     def __init__(self):
         self._a = {}
         #: the last local_blocks call's auxiliary factors (vertex-last, see
-        #: :func:`aux_solve`), its position rows' unit vectors (3, P, K)
+        #: :func:`aux_solve`), its position rows' unit vectors (3, P, K) and
+        #: their position gradients g (P, 3, K): the position Jacobian Jp is
+        #: +-g at each row's two stencil slots (:func:`jp_mul`, :func:`jpt_mul`)
         self.factors = None
         self.units = None
+        self.grads = None
         self.aux_diag_max = 0.0  # and its largest undamped auxiliary diagonal
 
     def get(self, name, shape):
@@ -98,6 +101,11 @@ class Workspace:
 # NumPy operation runs one long contiguous loop per component, where the
 # vertex-major (K, ..., 3) layout ran thousands of 3-long loops (batched
 # 3 x 3 products): the assembly's auxiliary algebra took a third of the time.
+
+#: The stencil slot pairs (s, t), s <= t, whose 3 x 3 blocks M_st of a vertex's
+#: Schur block :func:`local_blocks` writes (M_ts = M_st^T), grouped by t.
+SLOT_PAIRS = tuple((s, t) for t in range(7) for s in range(t + 1))
+
 
 def _vertex_last(aux, G):
     """Per-vertex auxiliary values (K, 3 + 3G) (the auxiliaries, or a vector
@@ -153,31 +161,32 @@ def _apply_inverse(factors, B, yn, yb):
     return zn, zb
 
 
-def local_blocks(X, aux, lay: EN.Layout, pl: Plan, mu: float, Jp, out, ws: Workspace,
+def local_blocks(X, aux, lay: EN.Layout, pl: Plan, mu: float, out, ws: Workspace,
                  scratch: Workspace | None = None):
     """Schur-reduced blocks of the interior vertices of ``lay``.
 
     X: (N, 3) positions; aux: (K, A) auxiliaries; mu: auxiliary damping;
-    Jp: (K, P, 7, 3) buffer for the position Jacobian of the P position
-    residuals, written in place (only its nonzero entries: a buffer that
-    starts zeroed can be reused for every call with the same layout);
     ws: this vertex range's :class:`Workspace`; scratch: one for the
     temporaries, which vertex ranges of the same size can share (default ws).
 
-    Keeps in ``ws`` what a second right-hand side needs (``factors``,
-    ``units``) and the largest undamped auxiliary diagonal (``aux_diag_max``).
+    Keeps in ``ws`` what the back substitution and second right-hand sides
+    need (``factors``, ``units``, ``grads``: the position Jacobian) and the
+    largest undamped auxiliary diagonal (``aux_diag_max``).
 
-    Writes into ``out`` = (M (K, 21, 21), rhs (K, 21), gp (K, 21), ga (K, A),
-    zg (K, A)): M and rhs = -Jp^T (rp - Ja_p zg) the vertex's share of the
-    reduced system, gp = Jp^T rp and ga = Ja^T r the gradients (halved), and
-    zg = H_aa^-1 g_a, so that the auxiliary step is
-    da = -(zg + H_aa^-1 Ja_p^T (Jp dp)) (:func:`aux_step`).
+    Writes into ``out`` = (M (28, 3, 3, K), rhs (K, 21), gp (K, 21), ga (K, A),
+    zg (K, A)): M the vertex's share of the reduced system Jp^T W Jp,
+    W = I - Ja_p H_aa^-1 Ja_p^T, as its 3 x 3 blocks M_st between stencil slots
+    s <= t (:data:`SLOT_PAIRS`; vertex-last), rhs = -Jp^T (rp - Ja_p zg), gp = Jp^T rp
+    and ga = Ja^T r the gradients (halved), and zg = H_aa^-1 g_a, so that the
+    auxiliary step is da = -(zg + H_aa^-1 Ja_p^T (Jp dp)) (:func:`aux_step`).
+    Local dofs (21) are stencil slot-major: 3 s + coordinate.
     Raises LinAlgError if an auxiliary block is singular.
 
     The per-vertex algebra is vertex-last (see :func:`_vertex_last`), the
-    G geodesic families batched together; the weight between the two thin
-    products, W = I - Ja_p H_aa^-1 Ja_p^T (P x P), is written out from the
-    arrowhead's inverse instead of solving for P right-hand sides.
+    G geodesic families batched together; W (P x P) is written out from the
+    arrowhead's inverse instead of solving for P right-hand sides, and M
+    from the rows' gradients at their two slots (Jp has 6 of 21 entries
+    per row nonzero), only the blocks the symmetric system needs.
     """
     K = lay.K
     G = len(lay.geo)
@@ -191,11 +200,7 @@ def local_blocks(X, aux, lay: EN.Layout, pl: Plan, mu: float, Jp, out, ws: Works
     B = A3[1:].transpose(1, 0, 2)  # (3, G, K): the binormals b_F
     U, rp, g = _position_rows(X, A3, lay, pl, ws.get("U", (3, P, K)))
     ws.units = U
-    # position Jacobian: +-g at the two slots of every row
-    rows = np.arange(P)
-    gK = g.transpose(2, 1, 0)  # (K, P, 3)
-    Jp[:, rows, pl.plus] = gK
-    Jp[:, rows, pl.minus] = -gK
+    gP = ws.grads = np.ascontiguousarray(g.transpose(1, 0, 2))  # (P, 3, K)
     # auxiliary blocks (H_aa, paper Eq. 3-5 squared) and gradient
     eye = np.eye(3)[:, :, None]
     Un = U[:, on_n]  # (3, n0, K)
@@ -247,16 +252,84 @@ def local_blocks(X, aux, lay: EN.Layout, pl: Plan, mu: float, Jp, out, ws: Works
     T[on_b[:, :, None, None], on_b[None, None]] = Tbb
     zall = np.concatenate([zn_g[None], zb_g.transpose(1, 0, 2)], axis=0)  # (1 + G, 3, K)
     t = rp - (U * zall[pl.blk].transpose(1, 0, 2)).sum(axis=0)  # rp - Ja_p zg (P, K)
-    Wm = scratch.get("W", (K, P, P))
-    np.negative(T.transpose(2, 0, 1), out=Wm)
-    Wm[:, rows, rows] += 1.0
-    J = Jp.reshape(K, P, 21)
-    JT = scratch.get("JT", (K, 21, P))
-    JT[:] = J.transpose(0, 2, 1)  # contiguous: batched matmul is much faster
-    np.matmul(JT, np.matmul(Wm, J, out=scratch.get("WJ", (K, P, 21))), out=M_out)
-    np.matmul(JT, t.T[:, :, None], out=rhs_out[:, :, None])
-    np.negative(rhs_out, out=rhs_out)
-    np.matmul(JT, rp.T[:, :, None], out=gp_out[:, :, None])
+    Wm = np.negative(T, out=T)  # W = I - T (P, P, K)
+    rows = np.arange(P)
+    Wm[rows, rows] += 1.0
+    _slot_blocks(gP, Wm, pl, M_out, scratch)
+    rhs_out[:] = -_jpt(gP, pl, t).reshape(21, K).T
+    gp_out[:] = _jpt(gP, pl, rp).reshape(21, K).T
+
+
+def _slot_rows(pl: Plan):
+    """Per stencil slot s, the position rows a touching it and the sign of
+    their gradient there (Jp[a, s] = +-g_a): [(a, +-1.0), ...]."""
+    return [[(a, 1.0 if pl.plus[a] == s else -1.0) for a in range(pl.blk.size)
+             if s in (pl.plus[a], pl.minus[a])] for s in range(7)]
+
+
+def _accumulate(out, term, sign, first):
+    """out (=, +=, -=) sign * term: the first of a signed sum sets out."""
+    if first:
+        np.multiply(term, sign, out=out)
+    elif sign > 0:
+        out += term
+    else:
+        out -= term
+
+
+def _slot_blocks(gP, Wm, pl: Plan, M_out, scratch: Workspace):
+    """The blocks M_st = sum_{a at s, b at t} (+-)(+-) W_ab g_a g_b^T of
+    Jp^T W Jp for the slot pairs of SLOT_PAIRS, vertex-last, into M_out
+    (28, 3, 3, K): first Y_s = (Jp^T W)[s] = sum_{a at s} +-g_a W_a. (3, P, K),
+    then each t's blocks M_st (s <= t) from the rows b at t."""
+    P, K = gP.shape[0], gP.shape[2]
+    R = _slot_rows(pl)
+    Y = scratch.get("Y", (7, 3, P, K))
+    tmp = scratch.get("Ytmp", (3, P, K))
+    for s in range(7):
+        for i, (a, c) in enumerate(R[s]):
+            np.multiply(gP[a][:, None], Wm[a][None], out=tmp)
+            _accumulate(Y[s], tmp, c, i == 0)
+    tmp = scratch.get("Mtmp", (7, 3, 3, K))
+    o = 0
+    for t in range(7):
+        Ys, tm = Y[:t + 1], tmp[:t + 1]
+        for i, (b, c) in enumerate(R[t]):
+            np.multiply(Ys[:, :, b, None], gP[b][None, None], out=tm)
+            _accumulate(M_out[o:o + t + 1], tm, c, i == 0)
+        o += t + 1
+
+
+def _jpt(gP, pl: Plan, w):
+    """Jp^T w, vertex-last (7, 3, K), for row values w (P, K)."""
+    out = np.zeros((7,) + gP.shape[1:])
+    gw = gP * w[:, None]
+    for a in range(gP.shape[0]):
+        out[pl.plus[a]] += gw[a]
+        out[pl.minus[a]] -= gw[a]
+    return out
+
+
+def jp_mul(gP, pl: Plan, x):
+    """Jp x (K, P) for local position values x (K, 21); gP (P, 3, K) the
+    gradients of a local_blocks call (``Workspace.grads``)."""
+    xl = x.reshape(-1, 7, 3)
+    return np.einsum("pjk,kpj->kp", gP, xl[:, pl.plus] - xl[:, pl.minus])
+
+
+def jpt_mul(gP, pl: Plan, w):
+    """Jp^T w (K, 21) for row values w (K, P); gP as :func:`jp_mul`."""
+    return _jpt(gP, pl, w.T).reshape(21, -1).T
+
+
+def jp_diag(gP, pl: Plan):
+    """The diagonal of Jp^T Jp (K, 21); gP as :func:`jp_mul`."""
+    out = np.zeros((7,) + gP.shape[1:])
+    g2 = gP * gP
+    for a in range(gP.shape[0]):
+        out[pl.plus[a]] += g2[a]
+        out[pl.minus[a]] += g2[a]
+    return out.reshape(21, -1).T
 
 
 def aux_step(ws: Workspace, aux, pl: Plan, jdp, zg):
@@ -342,19 +415,14 @@ def diagonals(X, aux, lay: EN.Layout, pl: Plan):
     """Diagonal of Jc^T Jc of the web energy at (X, aux), without damping:
     per interior vertex and stencil position dof (K, 21), and the largest
     auxiliary diagonal entry (float; 0 for no vertices)."""
-    K = lay.K
     U, _, g = _position_rows(X, _vertex_last(aux, len(lay.geo)), lay, pl)
     n = aux[:, 0:3]
-    d = np.zeros((K, 7, 3))
     auxd = [4.0 * n * n]
     for k in range(len(lay.geo)):
         b = aux[:, 3 + 3 * k:6 + 3 * k]
         auxd[0] = auxd[0] + b * b
         auxd.append(4.0 * b * b + n * n)
     for a in range(pl.blk.size):
-        g2 = g[:, a].T ** 2
-        d[:, pl.plus[a]] += g2
-        d[:, pl.minus[a]] += g2
         auxd[pl.blk[a]] = auxd[pl.blk[a]] + U[:, a].T ** 2
     amax = max((float(a.max()) for a in auxd if a.size), default=0.0)
-    return d.reshape(K, 21), amax
+    return jp_diag(g.transpose(1, 0, 2), pl), amax

@@ -155,7 +155,7 @@ def test_gradient_and_step_match_dense_system(kind):
     J = np.concatenate([p[1] for p in parts.values()])
     assert float(r @ r) == pytest.approx(E["total"], rel=1e-10, abs=0)
 
-    data, rhs, Zp, Zg, gp, ga = s._assemble(0.0, 0.0)
+    data, rhs, zg, gp, ga = s._assemble(0.0, 0.0)
     g = J.T @ r  # gradient of total / 2
     np.testing.assert_allclose(gp, g[:3 * N], rtol=1e-8, atol=1e-12 * np.abs(g).max())
     np.testing.assert_allclose(ga.ravel(), g[3 * N:], rtol=1e-8, atol=1e-12 * np.abs(g).max())

@@ -30,15 +30,25 @@ def state(kind, seed):
     return X, lay, schur.plan(lay), aux, rng
 
 
+def outputs(lay):
+    """Empty output buffers of local_blocks."""
+    K, A = lay.K, lay.n_aux
+    return (np.empty((len(schur.SLOT_PAIRS), 3, 3, K)), np.empty((K, 21)), np.empty((K, 21)),
+            np.empty((K, A)), np.empty((K, A)))
+
+
 def blocks(X, aux, lay, pl, mu, ws=None):
-    """One local_blocks call: (outputs, Jp buffer, workspace)."""
-    K, A, Pn = lay.K, lay.n_aux, pl.blk.size
+    """One local_blocks call: (outputs, workspace)."""
     ws = ws or schur.Workspace()
-    Jp = np.zeros((K, Pn, 7, 3))
-    out = (np.empty((K, 21, 21)), np.empty((K, 21)), np.empty((K, 21)), np.empty((K, A)),
-           np.empty((K, A)))
-    schur.local_blocks(X, aux, lay, pl, mu, Jp, out, ws)
-    return out, Jp, ws
+    out = outputs(lay)
+    schur.local_blocks(X, aux, lay, pl, mu, out, ws)
+    return out, ws
+
+
+def slot_pairs(M):
+    """The SLOT_PAIRS blocks (28, 3, 3, K) of full local blocks M (K, 21, 21)."""
+    M5 = M.reshape(-1, 7, 3, 7, 3)
+    return np.stack([M5[:, s, :, t, :].transpose(1, 2, 0) for s, t in schur.SLOT_PAIRS])
 
 
 def dense_blocks(X, aux, lay, mu):
@@ -68,13 +78,13 @@ def test_local_blocks_match_the_dense_elimination(kind, mu):
     assert list(pl.keys[:2]) == ["cV", "cU"] and pl.blk.size == lay.pos_rows.size
     # twice, with different states and the same buffers: reused buffers must
     # not keep stale values
-    _, Jp, ws = blocks(X + 0.01, aux * 1.1, lay, pl, mu)
-    K, A, Pn = lay.K, lay.n_aux, pl.blk.size
-    out = (np.empty((K, 21, 21)), np.empty((K, 21)), np.empty((K, 21)), np.empty((K, A)),
-           np.empty((K, A)))
-    schur.local_blocks(X, aux, lay, pl, mu, Jp, out, ws)
+    _, ws = blocks(X + 0.01, aux * 1.1, lay, pl, mu)
+    K, Pn = lay.K, pl.blk.size
+    out = outputs(lay)
+    schur.local_blocks(X, aux, lay, pl, mu, out, ws)
     M, rhs, gp, ga, Z = dense_blocks(X, aux, lay, mu)
-    for name, got, want in zip(("M", "rhs", "gp", "ga", "zg"), out, (M, rhs, gp, ga, Z[:, :, -1])):
+    for name, got, want in zip(("M", "rhs", "gp", "ga", "zg"), out,
+                               (slot_pairs(M), rhs, gp, ga, Z[:, :, -1])):
         scale = np.abs(want).max()
         np.testing.assert_allclose(got, want, rtol=0, atol=1e-9 * scale, err_msg=name)
     # the auxiliaries' back substitution: da = -(zg + H_aa^-1 Ja_p^T jdp)
@@ -82,9 +92,15 @@ def test_local_blocks_match_the_dense_elimination(kind, mu):
     want = -(Z[:, :, -1] + np.einsum("kap,kp->ka", Z[:, :, :-1], jdp))
     np.testing.assert_allclose(schur.aux_step(ws, aux, pl, jdp, out[4]), want, rtol=0,
                                atol=1e-9 * np.abs(want).max())
+    # the position Jacobian it keeps: products and diagonal against the dense one
     _, Jfull, _ = EN.residuals(X, aux, lay)
-    want = Jfull[:, lay.pos_rows]
-    np.testing.assert_allclose(Jp, want, rtol=0, atol=1e-13 * np.abs(want).max())
+    J = Jfull[:, lay.pos_rows].reshape(K, Pn, 21)
+    rng = np.random.default_rng(4)
+    x, w = rng.normal(size=(K, 21)), rng.normal(size=(K, Pn))
+    for got, want in ((schur.jp_mul(ws.grads, pl, x), np.einsum("kpi,ki->kp", J, x)),
+                      (schur.jpt_mul(ws.grads, pl, w), np.einsum("kpi,kp->ki", J, w)),
+                      (schur.jp_diag(ws.grads, pl), np.einsum("kpi,kpi->ki", J, J))):
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-13 * np.abs(want).max())
 
 
 def test_solver_steps_do_not_depend_on_the_chunking(monkeypatch):
@@ -111,7 +127,7 @@ def test_second_right_hand_sides_and_diagonals_match_the_dense_blocks(kind):
     diagonals against the dense auxiliary Jacobian and a dense solve."""
     X, lay, pl, aux, rng = state(kind, 8)
     K, A, Pn, mu = lay.K, lay.n_aux, pl.blk.size, 1e-4
-    _, _, ws = blocks(X, aux, lay, pl, mu)
+    _, ws = blocks(X, aux, lay, pl, mu)
     r, Jp, Ja = EN.residuals(X, aux, lay)
     v = rng.normal(size=r.shape)
     U = ws.units
@@ -132,10 +148,10 @@ def test_second_right_hand_sides_and_diagonals_match_the_dense_blocks(kind):
 def test_jacobian_vector_product_matches_the_dense_jacobian(kind):
     X, lay, pl, aux, rng = state(kind, 9)
     K, Pn = lay.K, pl.blk.size
-    _, Jbuf, ws = blocks(X, aux, lay, pl, 0.0)
+    _, ws = blocks(X, aux, lay, pl, 0.0)
     dX = rng.normal(size=X.shape)
     da = rng.normal(size=aux.shape)
-    jdp = np.einsum("kpj,kj->kp", Jbuf.reshape(K, Pn, 21), dX[lay.S].reshape(K, 21))
+    jdp = schur.jp_mul(ws.grads, pl, dX[lay.S].reshape(K, 21))
     got = schur.jac_vec(aux, lay, pl, ws.units, jdp, da)
     _, Jp, Ja = EN.residuals(X, aux, lay)
     want = np.einsum("krsj,ksj->kr", Jp, dX[lay.S]) + np.einsum("kra,ka->kr", Ja, da)
