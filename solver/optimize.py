@@ -414,6 +414,8 @@ class Solver:
                 return EN.angle_residuals(X, lay, False)
             r, Jp = EN.angle_residuals(X, lay)
             return r, Jp, np.zeros(r.shape + (0,))
+        if not jac:  # the energy and the LM's residuals: the faster evaluation
+            return schur.residuals(X, aux, lay, self._plan)  # the plan depends on the kind only
         return EN.residuals(X, aux, lay, jac)
 
     def _energy(self, X, aux):

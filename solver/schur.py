@@ -118,12 +118,12 @@ def _mv(M, v):
     return M[:, 0] * v[0] + M[:, 1] * v[1] + M[:, 2] * v[2]
 
 
-def _position_rows(X, A3, lay: EN.Layout, pl: Plan, U=None):
+def _position_rows(X, A3, lay: EN.Layout, pl: Plan, U=None, grads: bool = True):
     """The position residuals v . u of every interior vertex, vertex-last:
     unit vectors U (3, P, K), residuals rp (P, K) and position gradients
     g (3, P, K), g = (v - (v . u) u) / |p+ - p-| (+g at the row's slot
-    ``plus``, -g at ``minus``). A3: the auxiliaries as (1 + G, 3, K); U: an
-    optional output buffer.
+    ``plus``, -g at ``minus``; None unless ``grads``). A3: the auxiliaries
+    as (1 + G, 3, K); U: an optional output buffer.
 
     The rows' vectors p+ - p- are the chords and edges of
     :func:`solver.energy.edge_units` (``pl.keys``), taken here in one gather
@@ -137,8 +137,25 @@ def _position_rows(X, A3, lay: EN.Layout, pl: Plan, U=None):
     U = E
     V = A3[pl.blk].transpose(1, 0, 2)  # (3, P, K): each row's auxiliary
     rp = (V * U).sum(axis=0)
-    g = (V - rp * U) / length
+    g = (V - rp * U) / length if grads else None
     return U, rp, g
+
+
+def residuals(X, aux, lay: EN.Layout, pl: Plan):
+    """E_c's residuals r (K, R) at (X, aux), as :func:`solver.energy.residuals`
+    without Jacobians gives them (the same rows), a few times faster: the
+    position rows come vertex-last in one gather (:func:`_position_rows`)."""
+    _, rp, _ = _position_rows(X, _vertex_last(aux, len(lay.geo)), lay, pl, grads=False)
+    r = np.empty((lay.K, lay.n_res))
+    r[:, lay.pos_rows] = rp.T
+    nn_row, bb_rows, nb_rows = _aux_rows(lay)
+    n = aux[:, 0:3]
+    r[:, nn_row] = np.einsum("kj,kj->k", n, n) - 1.0
+    for g in range(len(lay.geo)):
+        b = aux[:, 3 + 3 * g:6 + 3 * g]
+        r[:, bb_rows[g]] = np.einsum("kj,kj->k", b, b) - 1.0
+        r[:, nb_rows[g]] = np.einsum("kj,kj->k", n, b)
+    return r
 
 
 def _apply_inverse(factors, B, yn, yb):

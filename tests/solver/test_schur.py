@@ -103,6 +103,18 @@ def test_local_blocks_match_the_dense_elimination(kind, mu):
         np.testing.assert_allclose(got, want, rtol=0, atol=1e-13 * np.abs(want).max())
 
 
+@pytest.mark.parametrize("kind", ["GGG", "AGG", "AAG"])
+def test_residuals_match_the_energy_module(kind):
+    """schur.residuals (the solver's energy and LM residuals) gives
+    energy.residuals' rows, also at a degenerate vertex (a zero edge)."""
+    X, lay, pl, aux, _ = state(kind, 6)
+    X[lay.S[3, 1]] = X[lay.S[3, 0]]  # vertex 3's V- edge has zero length
+    want = EN.residuals(X, aux, lay, False)
+    got = schur.residuals(X, aux, lay, pl)
+    assert np.all(np.isfinite(got))
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-14)
+
+
 def test_solver_steps_do_not_depend_on_the_chunking(monkeypatch):
     """The assembly runs in chunks of vertices with reused buffers per chunk:
     the step must be the same whatever the chunk size."""
