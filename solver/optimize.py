@@ -797,16 +797,14 @@ class Solver:
             rhs = -np.bincount(self.dof_local.ravel(),
                                weights=np.einsum("kpj,kp->kj", lin.Jp, w).ravel(), minlength=N3)
             return self.sys.solve_again(rhs).reshape(-1, 3), np.zeros_like(self.aux)
-        y = np.empty((K, A))
+        y, jtw = np.empty((K, A)), np.empty((K, 21))
         w = v[:, self._pos_rows]
         for sl, sub in self._chunks:
             ws = self._ws_chunk[sl.start]
             y[sl] = schur.aux_solve(ws, self.aux[sl], schur.aux_jt(self.aux[sl], sub, self._plan,
                                                                    ws.units, v[sl]))
             w[sl] -= schur.aux_jp(ws.units, self._plan, y[sl])
-        jtw = np.empty((K, 21))
-        for sl, _ in self._chunks:
-            jtw[sl] = schur.jpt_mul(self._ws_chunk[sl.start].grads, self._plan, w[sl])
+            jtw[sl] = schur.jpt_mul(ws.grads, self._plan, w[sl])
         rhs = -np.bincount(self.dof_local.ravel(), weights=jtw.ravel(), minlength=N3)
         xp = self.sys.solve_again(rhs)
         return xp.reshape(-1, 3), self._aux_back_substitution(self._jp_mul(xp), y)

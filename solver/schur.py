@@ -218,7 +218,7 @@ def local_blocks(X, aux, lay: EN.Layout, pl: Plan, mu: float, out, ws: Workspace
     U, rp, g = _position_rows(X, A3, lay, pl, ws.get("U", (3, P, K)))
     ws.units = U
     gP = ws.grads = np.ascontiguousarray(g.transpose(1, 0, 2))  # (P, 3, K)
-    # auxiliary blocks (H_aa, paper Eq. 3-5 squared) and gradient
+    # the auxiliaries' Gauss-Newton blocks H_aa (E_n, E_b, E_g: Eq. 3-5) and gradient
     eye = np.eye(3)[:, :, None]
     Un = U[:, on_n]  # (3, n0, K)
     Ub = U[:, on_b]  # (3, G, 2, K)

@@ -781,10 +781,14 @@ def test_live_guide_switched_off_while_settling_forgets_the_follow_ups(guided, n
     gs.live_guide = False
 
 
-def test_live_guide_follows_a_shared_guide_on_every_web(no_handler):
+def test_live_guide_follows_a_shared_guide_on_every_web(no_handler, monkeypatch):
     """Two webs steered by one guide curve: an edit of it re-solved only the
     first; the second waited until it was clicked."""
     LG = no_handler
+    # every round runs its ITERATIONS: with the time budget, how far a round
+    # got depended on the machine's speed, and the two webs differed by
+    # 2.4e-4 when another process was busy
+    monkeypatch.setattr(LG, "BUDGET", 1e9)
     g = make_curve("G", pts=GUIDE)
     a = build(curve=make_curve(), guide=g, kind="AGG")
     b = build(curve=make_curve("Arc2"), guide=g, kind="AGG")
