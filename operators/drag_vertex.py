@@ -273,12 +273,13 @@ def finish(op, context, obj) -> None:
     msg = (f"dragged {tool.vertex_label(tool.vertex)} ({tool.drag.moves} moves): "
            + webstate.summary(obj))
     dev = None
+    start = tool.drag.start_web
     if tool.isometric:
-        dev = max(ISO.iso_deviation(session.P, tool.drag._start[0]).values())
+        dev = max(ISO.iso_deviation(session.P, start).values())
         msg += (f"; isometry kept within {dev:.2g} (relative); "
                 "Polish returns it to an accurate GGG web")
     warning = (broken_web_warning(obj, getattr(op, "_E_c0", 0.0), dev, getattr(op, "_angle0", 0.0))
-               or fold_warning(session.P, flipped_quads(tool.drag._start[0])))  # at commit, not per press
+               or fold_warning(session.P, flipped_quads(start)))  # at commit, not per press
     if warning:
         obj.gridshell.status = "drag: " + warning.split(":")[0]
     op.report({"WARNING"} if warning else {"INFO"}, msg + (f"; {warning}" if warning else ""))

@@ -353,6 +353,12 @@ class Drag:
     def web(self) -> np.ndarray:
         return self.session.P
 
+    @property
+    def start_web(self) -> np.ndarray:
+        """The web when the drag started (m, n, 3), what cancel restores
+        (a copy: the drag's own is kept for that)."""
+        return self._start[0].copy()
+
     # -------------------------------------------------------------- editing
     def move(self, target) -> np.ndarray:
         """New target point(s) for the dragged vertex (input units, (3,) or

@@ -127,6 +127,9 @@ def test_cancel_restores_bit_for_bit():
         d.set_approximate(False)
         d.move(p0)
         assert not np.array_equal(s.P, snap[0])
+        start = d.start_web  # the web before the drag, as a copy
+        assert np.array_equal(start, snap[0])
+        start[:] = 0.0
         d.cancel()
         assert same(s, snap)
         with pytest.raises(InputError):
