@@ -380,7 +380,7 @@ def test_report_gives_the_weights_of_the_last_polish_round():
     P = P + np.random.default_rng(3).normal(scale=1e-3, size=P.shape)
     _, rep = DS.run({"kind": "GGG", "web": P, "rows": 8, "tolerance": 0, "iterations": 2})
     assert rep["weights"]["lambda_appro"] == 1.0
-    assert rep["final_weights"]["lambda_appro"] == pytest.approx(1e-3)
+    assert rep["final_weights"]["lambda_appro"] == pytest.approx(1e-3, rel=1e-12, abs=0)
     assert rep["final_weights"]["lambda_fair"] == 1e-4
     _, rep = DS.run({"kind": "GGG", "web": P, "rows": 8, "tolerance": 0, "iterations": 2,
                      "lambda-appro": 0.5})

@@ -436,7 +436,7 @@ def test_evaluate_reports_angle_stats():
         assert ev.angle_deg[f]["mean"] == pytest.approx(ang[f].mean(), rel=1e-12, abs=0)
     assert ev.vertex_error[0].max() == 0 and ev.vertex_error[:, -1].max() == 0
     assert ev.vertex_error[1:-1, 1:-1].max() == pytest.approx(
-        max(ev.angle_deg[f]["max"] for f in W.FAMILIES), rel=1e-12)
+        max(ev.angle_deg[f]["max"] for f in W.FAMILIES), rel=1e-12, abs=0)
     # the asymptotic U, W angles are of the order of the O(delta^2) angle
     assert 0 < ev.angle_deg["U"]["max"] < 0.1
     d = ev.as_dict()

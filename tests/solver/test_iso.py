@@ -162,7 +162,7 @@ def test_polish_returns_an_accurate_ggg_web():
     d.commit()
     assert s.aux is None
     rep = ISO.polish(s)
-    assert rep["E_c"] <= 1e-5 and rep["E_c"] == pytest.approx(evaluate(s.P, "GGG").E_c)
+    assert rep["E_c"] <= 1e-5 and rep["E_c"] == pytest.approx(evaluate(s.P, "GGG").E_c, rel=1e-12, abs=0)
     assert rep["E_c_before"] > rep["E_c"]
     assert 0 < rep["max_displacement_rel"] < 0.06  # 0.057 (LM drag), 0.044 (GN drag, before)
     assert rep["max_displacement"] == pytest.approx(np.linalg.norm(s.P - Q, axis=2).max())

@@ -303,8 +303,8 @@ def test_rows_are_vectorized():
 def test_propagation_error_is_row_ec():
     P = an.catenoid_aag(6, 10, 0.1)
     ev = evaluate(P, "AAG")
-    assert PR.propagation_error(P, "AAG") == pytest.approx(float(ev.vertex_E_c[-2].sum()))
-    assert PR.propagation_error(P, "AAG", row=2) == pytest.approx(float(ev.vertex_E_c[2].sum()))
+    assert PR.propagation_error(P, "AAG") == pytest.approx(float(ev.vertex_E_c[-2].sum()), rel=1e-9, abs=0)
+    assert PR.propagation_error(P, "AAG", row=2) == pytest.approx(float(ev.vertex_E_c[2].sum()), rel=1e-9, abs=0)
     with pytest.raises(ValueError):
         PR.propagation_error(P, "AAG", row=-1)
     with pytest.raises(ValueError):

@@ -49,14 +49,14 @@ def test_capped_lm_takes_the_capped_step_when_nothing_lowers_the_energy():
     X0 = s.X.copy()
     rec = s.step()
     assert not rec["accepted"]  # this first step raises the energy ...
-    assert rec["damping"] == pytest.approx(s.mu_pos)  # ... at the cap
+    assert rec["damping"] == pytest.approx(s.mu_pos, rel=1e-12, abs=0)  # ... at the cap
     assert rec["E_total"] > E0
     assert 0 < rec["step"] <= s.max_step * (1 + 1e-12)
     assert np.abs(s.X - X0).max() > 0  # and is taken
     res = s.run(iterations=6, tolerance=0, rtol=0)
     tot = [h["E_total"] for h in res.history]
     assert min(tot) < E0  # later steps go below the start
-    assert s._E["total"] == pytest.approx(min([E0, rec["E_total"]] + tot))  # best kept
+    assert s._E["total"] == pytest.approx(min([E0, rec["E_total"]] + tot), rel=1e-12, abs=0)  # best kept
     assert np.isfinite(res.web).all()
 
 
