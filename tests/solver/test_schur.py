@@ -92,8 +92,10 @@ def test_local_blocks_match_the_dense_elimination(kind, mu):
     want = -(Z[:, :, -1] + np.einsum("kap,kp->ka", Z[:, :, :-1], jdp))
     np.testing.assert_allclose(schur.aux_step(ws, aux, pl, jdp, out[4]), want, rtol=0,
                                atol=1e-9 * np.abs(want).max())
+    # the largest undamped auxiliary diagonal (the LM's Marquardt scaling)
+    _, Jfull, Ja = EN.residuals(X, aux, lay)
+    assert ws.aux_diag_max == pytest.approx(np.einsum("kra,kra->ka", Ja, Ja).max(), rel=1e-12, abs=0)
     # the position Jacobian it keeps: products and diagonal against the dense one
-    _, Jfull, _ = EN.residuals(X, aux, lay)
     J = Jfull[:, lay.pos_rows].reshape(K, Pn, 21)
     rng = np.random.default_rng(4)
     x, w = rng.normal(size=(K, 21)), rng.normal(size=(K, Pn))
