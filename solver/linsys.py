@@ -316,8 +316,9 @@ class _BlockStorage(_Base):
 
     def csr(self, data: np.ndarray) -> sp.csr_matrix:
         """The stored matrix as a full symmetric CSR matrix in dof order (3N x 3N),
-        for products with it; the structure is built at the first call, later
-        calls only gather ``data``."""
+        for products with it and checks (the tests' model of the isometric
+        step; the solver's own PCG needs only the factor); the structure is
+        built at the first call, later calls only gather ``data``."""
         if getattr(self, "_csr_src", None) is None:
             I, J, slot = self._symmetric_entries()
             I, J = self.pdof[I], self.pdof[J]

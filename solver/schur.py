@@ -40,7 +40,9 @@ class Plan:
     keys: (P,) edge_units keys of the unit vectors u; blk: (P,) auxiliary
     block of each (0 = n, 1 + g = b of the g-th geodesic family); plus, minus:
     (P,) stencil slots of p_plus and p_minus; on_n: rows on n; on_b: per
-    geodesic family, its two rows.
+    geodesic family, its two rows; slot_rows: per stencil slot s (7), the
+    rows a touching it and the sign of their gradient there
+    (Jp[a, s] = +-g_a), ((a, +-1.0), ...).
     """
 
     keys: tuple
@@ -49,6 +51,7 @@ class Plan:
     minus: np.ndarray
     on_n: np.ndarray
     on_b: tuple
+    slot_rows: tuple
 
 
 def plan(lay: EN.Layout) -> Plan:
@@ -65,8 +68,10 @@ def plan(lay: EN.Layout) -> Plan:
         plus += [0, EN.SLOT[(f, +1)]]
         minus += [EN.SLOT[(f, -1)], 0]
     blk = np.array(blk)
+    slot_rows = tuple(tuple((a, 1.0 if plus[a] == s else -1.0) for a in range(blk.size)
+                            if s in (plus[a], minus[a])) for s in range(7))
     return Plan(tuple(keys), blk, np.array(plus), np.array(minus), np.flatnonzero(blk == 0),
-                tuple(np.flatnonzero(blk == 1 + g) for g in range(len(lay.geo))))
+                tuple(np.flatnonzero(blk == 1 + g) for g in range(len(lay.geo))), slot_rows)
 
 
 class Workspace:
@@ -277,13 +282,6 @@ def local_blocks(X, aux, lay: EN.Layout, pl: Plan, mu: float, out, ws: Workspace
     gp_out[:] = _jpt(gP, pl, rp).reshape(21, K).T
 
 
-def _slot_rows(pl: Plan):
-    """Per stencil slot s, the position rows a touching it and the sign of
-    their gradient there (Jp[a, s] = +-g_a): [(a, +-1.0), ...]."""
-    return [[(a, 1.0 if pl.plus[a] == s else -1.0) for a in range(pl.blk.size)
-             if s in (pl.plus[a], pl.minus[a])] for s in range(7)]
-
-
 def _accumulate(out, term, sign, first):
     """out (=, +=, -=) sign * term: the first of a signed sum sets out."""
     if first:
@@ -300,7 +298,7 @@ def _slot_blocks(gP, Wm, pl: Plan, M_out, scratch: Workspace):
     (28, 3, 3, K): first Y_s = (Jp^T W)[s] = sum_{a at s} +-g_a W_a. (3, P, K),
     then each t's blocks M_st (s <= t) from the rows b at t."""
     P, K = gP.shape[0], gP.shape[2]
-    R = _slot_rows(pl)
+    R = pl.slot_rows
     Y = scratch.get("Y", (7, 3, P, K))
     tmp = scratch.get("Ytmp", (3, P, K))
     for s in range(7):

@@ -91,7 +91,7 @@ def test_solves_random_spd(backend, m, n, kind):
 @pytest.mark.parametrize("m,n", [(3, 4), (7, 9), (12, 5)])
 def test_csr_is_the_stored_matrix(backend, m, n):
     """The block-storage back ends give their stored matrix as a full
-    symmetric CSR in dof order (for products, e.g. the isometric PCG), and a
+    symmetric CSR in dof order (for products and checks), and a
     second call with other values reuses the structure."""
     rng = np.random.default_rng(m + 10 * n)
     pairs, groups = web_pattern("GGG", m, n)
